@@ -30,6 +30,9 @@ from rig.record.writer import LogWriter
 #: group are joined up to this size so HDF5 sees few, large writes.
 _BATCH_BYTES = 8 << 20
 
+#: Bytes queued that wake the writer before its flush deadline (decision 0153).
+_WAKE_BYTES = 1 << 20
+
 
 class RecorderError(RuntimeError):
     """The writer thread failed (disk full, I/O error); the log stops growing."""
@@ -62,16 +65,24 @@ class RecorderStats:
 
 
 class _ByteBoundedFifo:
-    """A FIFO of items with a byte count, where `put` never blocks below a hard limit."""
+    """A FIFO of items with a byte count, where `put` never blocks below a hard limit.
 
-    def __init__(self, stall_limit_bytes: int) -> None:
+    The writer is woken only when a batch worth writing has gathered
+    (`wake_bytes`) or an urgent item (a flush or the close) arrives; otherwise
+    it sleeps to its flush deadline. Fewer, larger HDF5 writes cost the writer
+    less, and each wake-up costs the tick a hand-over of the interpreter lock.
+    """
+
+    def __init__(self, stall_limit_bytes: int, wake_bytes: int) -> None:
         self._items: deque[tuple[_Item, int]] = deque()
         self._condition = threading.Condition()
         self._stall_limit_bytes = stall_limit_bytes
+        self._wake_bytes = wake_bytes
+        self._urgent = 0
         self.queued_bytes = 0
         self.peak_bytes = 0
 
-    def put(self, item: _Item, nbytes: int) -> float:
+    def put(self, item: _Item, nbytes: int, urgent: bool = False) -> float:
         """Queue an item, waiting only while over the hard limit; return the seconds waited."""
         with self._condition:
             waited_s = 0.0
@@ -83,20 +94,28 @@ class _ByteBoundedFifo:
             self._items.append((item, nbytes))
             self.queued_bytes += nbytes
             self.peak_bytes = max(self.peak_bytes, self.queued_bytes)
-            self._condition.notify_all()
+            self._urgent += urgent
+            if urgent or self.queued_bytes >= self._wake_bytes:
+                self._condition.notify_all()
             return waited_s
 
     def take(self, max_bytes: int, timeout_s: float) -> list[tuple[_Item, int]]:
-        """Up to `max_bytes` of items (at least one if any), waiting up to `timeout_s` for one."""
+        """Up to `max_bytes` of items (at least one if any).
+
+        Waits up to `timeout_s` unless a batch worth writing or an urgent item
+        is already queued.
+        """
         with self._condition:
-            if not self._items:
-                self._condition.wait(timeout_s)
+            self._condition.wait_for(
+                lambda: self._urgent or self.queued_bytes >= self._wake_bytes, timeout_s
+            )
             taken: list[tuple[_Item, int]] = []
             total = 0
             while self._items and (not taken or total + self._items[0][1] <= max_bytes):
                 item, nbytes = self._items.popleft()
                 taken.append((item, nbytes))
                 total += nbytes
+                self._urgent -= _is_urgent(item)
             return taken
 
     def release(self, nbytes: int) -> None:
@@ -104,6 +123,11 @@ class _ByteBoundedFifo:
         with self._condition:
             self.queued_bytes -= nbytes
             self._condition.notify_all()
+
+
+def _is_urgent(item: _Item) -> bool:
+    """A flush or the close: someone waits for it, so the writer must not sleep on it."""
+    return isinstance(item, _Call) and item.method in ("flush", "close")
 
 
 class RunRecorder:
@@ -132,7 +156,9 @@ class RunRecorder:
         self._groups = {group.name: group for group in groups}
         self._samples_queued = dict.fromkeys(self._groups, 0)
         self._writer = LogWriter(self.path, info, groups)
-        self._fifo = _ByteBoundedFifo(stall_limit_bytes)
+        self._fifo = _ByteBoundedFifo(
+            stall_limit_bytes, wake_bytes=min(_WAKE_BYTES, backlog_limit_bytes)
+        )
         self._backlog_limit_bytes = backlog_limit_bytes
         self._in_backlog = False
         self._stalled_this_episode = False
@@ -262,7 +288,7 @@ class RunRecorder:
         self._raise_if_failed()
         if self._closing:
             raise RecorderError(f"recorder of {self.path} is closed")
-        waited_s = self._fifo.put(item, nbytes)
+        waited_s = self._fifo.put(item, nbytes, urgent=_is_urgent(item))
         queued = self._fifo.queued_bytes
         self.stats.queued_bytes = queued
         self.stats.peak_queued_bytes = self._fifo.peak_bytes

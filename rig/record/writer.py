@@ -79,6 +79,7 @@ class _GroupDatasets:
                 dataset.attrs["columns"] = ",".join(layout.SUMMARY_COLUMNS)
         self.accumulator = SummaryAccumulator(len(group.channels))
         self.n_samples = 0
+        self.summary_rows = [0] * len(layout.SUMMARY_BIN_SAMPLES)
         self._paths = (
             [dataset.name for dataset in self.values],
             [dataset.name for dataset in self.raw],
@@ -94,22 +95,22 @@ class _GroupDatasets:
 
     def append(self, values: np.ndarray, raw: np.ndarray | None) -> None:
         """Append a block (n, k) of values, and its raw codes if the group has them."""
-        n = values.shape[0]
-        start, stop = self.n_samples, self.n_samples + n
+        start = self.n_samples
         for dataset, column in zip(self.values, np.ascontiguousarray(values.T), strict=True):
-            _append(dataset, start, stop, column)
+            _append_numeric(dataset, start, column)
         if self.raw:
             if raw is None:
                 raise ValueError(f"group {self.group.name!r} needs raw codes with every block")
             for dataset, column in zip(self.raw, np.ascontiguousarray(raw.T), strict=True):
-                _append(dataset, start, stop, column)
+                _append_numeric(dataset, start, column)
         for level, bins in enumerate(self.accumulator.add(values)):
             if bins.shape[0]:
                 for channel_index, per_channel in enumerate(self.summaries):
                     dataset = per_channel[level]
-                    old = dataset.shape[0]
-                    _append(dataset, old, old + bins.shape[0], bins[:, channel_index, :])
-        self.n_samples = stop
+                    rows = np.ascontiguousarray(bins[:, channel_index, :])
+                    _append_numeric(dataset, self.summary_rows[level], rows)
+                self.summary_rows[level] += bins.shape[0]
+        self.n_samples = start + values.shape[0]
 
 
 def _create_series(file: h5py.File, path: str, dtype: str, chunk: int) -> h5py.Dataset:
@@ -117,8 +118,25 @@ def _create_series(file: h5py.File, path: str, dtype: str, chunk: int) -> h5py.D
     return file.create_dataset(path, shape=(0,), maxshape=(None,), chunks=(chunk,), dtype=dtype)
 
 
+def _append_numeric(dataset: h5py.Dataset, start: int, rows: np.ndarray) -> None:
+    """Grow a numeric `dataset` to `start + len(rows)` rows and write `rows` at `start`.
+
+    Through h5py's low-level calls: this runs some twenty times per block on
+    the writer thread, and the high-level slicing costs several times the
+    write itself while holding the interpreter lock the tick needs.
+    `rows` must be C-contiguous; HDF5 converts its type to the dataset's.
+    """
+    if not rows.shape[0]:
+        return
+    dataset_id = dataset.id
+    dataset_id.set_extent((start + rows.shape[0], *rows.shape[1:]))
+    file_space = dataset_id.get_space()
+    file_space.select_hyperslab((start,) + (0,) * (rows.ndim - 1), rows.shape)
+    dataset_id.write(h5py.h5s.create_simple(rows.shape), file_space, rows)
+
+
 def _append(dataset: h5py.Dataset, start: int, stop: int, rows: np.ndarray) -> None:
-    """Grow `dataset` along its first axis to `stop` rows and write `rows` at `start`."""
+    """Grow a table along its first axis to `stop` rows and write `rows` at `start`."""
     dataset.resize(stop, axis=0)
     dataset[start:stop] = rows
 
