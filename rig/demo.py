@@ -49,7 +49,7 @@ def _print(result: RunResult, plot_path: Path) -> None:
     results = result.results
     console.print(f"verdict: {results.get('verdict')}")
     table = Table(box=None, header_style="bold")
-    for column in ("level", "peak lbf", "of command", "back-drive in", "bearing margin lbf"):
+    for column in ("level", "peak lbf", "of command", "back-drive in", "bearing min lbf"):
         table.add_column(column, justify="left" if column == "level" else "right")
     table.add_column("verdict")
     for level in results.get("levels", []):
@@ -62,10 +62,19 @@ def _print(result: RunResult, plot_path: Path) -> None:
             f"{level['peak_rod_force_lbf']:,.0f}",
             f"{ratio:.0%}" if ratio is not None and math.isfinite(ratio) else "",
             f"{level['backdrive_in']:.3f}",
-            f"{level['bearing_margin_lbf']:,.0f}",
+            f"{level['spherical_bearing_min_lbf']:,.0f}",
             level["verdict"],
         )
     console.print(table)
+    unloaded = [
+        level["level"] for level in results.get("levels", []) if level.get("bearing_unloaded")
+    ]
+    if unloaded:
+        console.print(
+            "the spherical bearing fell below its minimum load during "
+            + ", ".join(unloaded)
+            + " (tension half-cycles): the gates check the preload it is left with at rest"
+        )
     console.print(f"log:       {result.log}")
     console.print(f"live view: {result.rrd}")
     console.print(f"plot:      {plot_path}")

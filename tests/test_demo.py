@@ -31,5 +31,5 @@ def test_demo_tells_the_operator_where_everything_is(
 ) -> None:
     assert main(["demo", "--out", str(tmp_path)]) == 0
     printed = capsys.readouterr().err
-    for label in ("verdict:", "log:", "live view:", "plot:", "review:"):
+    for label in ("verdict:", "bearing min lbf", "log:", "live view:", "plot:", "review:"):
         assert label in printed
