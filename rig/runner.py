@@ -345,6 +345,11 @@ class Runner:
         self._motor = _Motor()
         self._valve_current_a = 0.0
         self._scans = 0
+        #: Time waited without a scan (a safe-state procedure that lost its tick).
+        self._unscanned_s = 0.0
+        self._acquiring = False
+        self._blind = False
+        self._drive_lost = False
         self._ticks = 0
         self._scan_rate_hz = options.scan_rate_hz
         self._scans_per_tick = 1
@@ -379,7 +384,7 @@ class Runner:
     @property
     def time_s(self) -> float:
         """Run time of the newest scan."""
-        return self._scans / self._scan_rate_hz
+        return self._scans / self._scan_rate_hz + self._unscanned_s
 
     @property
     def control_columns(self) -> tuple[tuple[str, str], ...]:
@@ -434,6 +439,7 @@ class Runner:
     def execute(self) -> RunOutcome:
         """Run the whole plan; always ends with the stand safe."""
         status, cause, interlock = "completed", "plan completed", False
+        lost_device: str | None = None
         try:
             self._prepare()
             for index, step in enumerate(self.plan.steps):
@@ -444,13 +450,16 @@ class Runner:
                 self._event("warning", ending.kind, "runner", cause)
         except (DeviceSilentError, DeviceFaultError) as exc:
             status, cause, interlock = "tripped", str(exc), True
-            self._event("trip", "device", getattr(exc, "device", "device"), cause)
+            lost_device = exc.device
+            self._event("trip", "device", exc.device, cause)
         except Exception as exc:
             status, cause, interlock = "aborted", f"{type(exc).__name__}: {exc}", True
             where = traceback.format_exception_only(type(exc), exc)[-1].strip()
             self._event("error", "exception", "runner", f"stand made safe after: {where}")
         self._finish_step(status if status != "completed" else None)
-        self._make_safe(cause, interlock=interlock, tripped=status != "completed")
+        self._make_safe(
+            cause, interlock=interlock, tripped=status != "completed", lost_device=lost_device
+        )
         lateness = self._lateness.summary() if self._lateness is not None else None
         if lateness is not None:
             self._event("info", "timing", "runner", lateness.text())
@@ -486,6 +495,7 @@ class Runner:
             operator.fit_cylinder(self._hydraulic.cylinder)
         self.configure_acquisition()
         self.io.start_acquisition()
+        self._acquiring = True
         self.io.drive.start()
         self._settle(0.05)
         for index, step in enumerate(self.plan.preflight):
@@ -891,6 +901,8 @@ class Runner:
         return trips
 
     def _poll_requests(self) -> None:
+        if self.machine.state is RunState.SAFING:
+            return  # the run is already ending; a signal now changes nothing
         with self._lock:
             interrupts, terminate = self._interrupts, self._terminate
         if terminate:
@@ -1157,41 +1169,104 @@ class Runner:
 
     # --- the safe state -----------------------------------------------------------------------
 
-    def _make_safe(self, cause: str, interlock: bool, tripped: bool) -> None:
-        """Bring the stand to its safe state within the configured time and log how long it took."""
+    def _make_safe(
+        self, cause: str, interlock: bool, tripped: bool, lost_device: str | None = None
+    ) -> None:
+        """Bring the stand to its safe state within the configured time and log how long it took.
+
+        Each stage is attempted on its own, so one that fails (a drive that no
+        longer answers, a scan that cannot be read) does not skip the others;
+        the closing `safe` event lists what was done and what could not be
+        confirmed. `lost_device` names a device whose failure ended the run.
+        """
         start = self.time_s
         if self.machine.can("safe"):
             self.machine.fire("safe")
-        self._event("info", "safing", "runner", f"making the stand safe: {cause}")
+        done: list[str] = []
+        unconfirmed: list[str] = []
         try:
-            if not interlock and self._hydraulic.cylinder is not None:
-                self._unload_under_control()
-            else:
-                # valve to null and pump unloaded at once: a stuck valve or a lost loop
-                # must lose its pressure, whatever the drive does next
-                self.io.set_valve_current(0.0)
-                self._valve_current_a = 0.0
-                self.io.set_lines(unload_valve=False, pump_run=False, beacon=tripped)
-            self._stop_drive()
-            self._valve_null()
-            self.io.set_lines(unload_valve=False, pump_run=False, beacon=tripped)
-            self._wait_vented()
+            self._event("info", "safing", "runner", f"making the stand safe: {cause}")
+            if lost_device == "drive":
+                self._motor.enabled = False  # the tick stops cycling a drive that failed
+                self._drive_lost = True
+            if not self._acquiring:
+                self._blind = True  # the run ended before its scan started: nothing to watch
+            elif lost_device == "daq":
+                self._go_blind(f"the scan failed ({cause})")
+            if not interlock and self._hydraulic.cylinder is not None and not self._blind:
+                self._stage("controlled unload", self._unload_under_control, done, unconfirmed)
+            # valve to null and pump unloaded: after a controlled unload, or at once on an
+            # interlock, a stuck valve or a lost loop, whatever the drive does next
+            self._stage("valve null", self._valve_null, done, unconfirmed)
+            self._stage(
+                "pump unloaded",
+                lambda: self.io.set_lines(unload_valve=False, pump_run=False, beacon=tripped),
+                done,
+                unconfirmed,
+            )
+            self._stage("drive disabled", self._stop_drive, done, unconfirmed)
+            self._stage("supply vented", self._wait_vented, done, unconfirmed)
         except Exception as exc:
-            self._event("error", "safing", "runner", f"safing fell back to direct actions: {exc}")
+            unconfirmed.append(f"the safe-state procedure itself ({exc})")
         finally:
-            self._direct_safe_actions(beacon=tripped)
+            if unconfirmed:
+                self._direct_safe_actions(beacon=tripped)
         self._safe_time_s = self.time_s - start
         if self.machine.can("tripped") and tripped:
             self.machine.fire("tripped")
         elif self.machine.can("done"):
             self.machine.fire("done")
+        after = f"{self._safe_time_s * 1e3:.0f} ms after the cause"
+        if unconfirmed:
+            self._event(
+                "warning",
+                "safe",
+                "runner",
+                f"stand commanded safe {after} ({', '.join(done) or 'direct actions only'});"
+                f" not confirmed: {'; '.join(unconfirmed)}",
+            )
+        else:
+            self._event("info", "safe", "runner", f"stand safe {after} ({', '.join(done)})")
+
+    def _stage(
+        self, name: str, action: Callable[[], None], done: list[str], unconfirmed: list[str]
+    ) -> None:
+        """One stage of the safe-state procedure: done, or logged and listed as unconfirmed."""
+        try:
+            action()
+        except Exception as exc:
+            self._event("error", "safing", "runner", f"not confirmed, {name}: {exc}")
+            unconfirmed.append(f"{name} ({exc})")
+        else:
+            done.append(name)
+
+    def _safing_tick(self, control: bool) -> None:
+        """A tick of the safe-state procedure; if the tick itself fails, wait without it.
+
+        Without a readable scan the procedure still commands the outputs, and
+        waits by the transport's clock, watching the interlock lines.
+        """
+        if not self._blind:
+            try:
+                self._tick(control=control)
+                return
+            except Exception as exc:
+                self._go_blind(f"a tick failed while safing ({exc})")
+        self.io.wait_s(self._dt_s)
+        self._unscanned_s += self._dt_s
+
+    def _go_blind(self, why: str) -> None:
+        """Stop ticking: null the valve and unload the pump now, and say so in the log."""
+        self._blind = True
         self._event(
-            "info",
-            "safe",
+            "error",
+            "safing",
             "runner",
-            f"stand safe {self._safe_time_s * 1e3:.0f} ms after the cause (valve null, drive"
-            " disabled, pump unloaded, supply vented)",
+            f"{why}: valve to null and pump unloaded at once; waiting on the interlock lines",
         )
+        self.io.set_valve_current(0.0)
+        self._valve_current_a = 0.0
+        self.io.set_lines(unload_valve=False, pump_run=False)
 
     def _unload_under_control(self) -> None:
         """Ramp the load to zero at the bounded unload rate under force control."""
@@ -1210,53 +1285,73 @@ class Runner:
             self._motor.target = 0.0
         for _ in range(timeout_ticks):
             hydraulic.setpoint = limiter.toward(0.0)
-            self._tick(control=True)
+            self._safing_tick(control=True)
+            if self._blind:
+                raise _SafingError("the scan was lost during the unload")
             if limiter.reached(0.0) and abs(self._feedback("force")) < band:
                 return
-        self._event("warning", "safing", "runner", "unload did not finish in time: valve to null")
+        raise _SafingError(
+            f"the load was still {self._feedback('force') / self._to_n:.0f} lbf"
+            f" after {self.stand.safety.safe_state_timeout_s:g} s"
+        )
 
     def _stop_drive(self) -> None:
+        """Quick stop, wait for the screw to stop, disable; a failed drive is only disabled."""
+        if self._drive_lost:
+            self.io.drive.disable()
+            return
         if not self._motor.enabled:
             return
         self.io.drive.quick_stop()
         timeout_ticks = round(self.stand.safety.safe_state_timeout_s / self._dt_s)
         for _ in range(timeout_ticks):
-            self._tick(control=False)
+            self._safing_tick(control=False)
+            if self._blind:
+                self._drive = self.io.drive.sync()
+                self.io.drive.send(self._motor.target)
             if abs(self._drive.screw_speed_rev_s) < STOPPED_SPEED_REV_S:
                 break
         self.io.drive.disable()
         self._motor.enabled = False
 
     def _wait_vented(self) -> None:
-        """Tick until the pressure switch shows the supply vented, within the safe-state time."""
+        """Wait until the pressure switch shows the supply vented, within the safe-state time."""
         timeout_ticks = round(self.stand.safety.safe_state_timeout_s / self._dt_s)
         for _ in range(timeout_ticks):
             if not self.io.read_interlocks().pressure_ok:
                 return
-            self._tick(control=False)
-        self._event("warning", "safing", "runner", "supply pressure still up after the unload")
+            self._safing_tick(control=False)
+        raise _SafingError(
+            f"the pressure switch still showed pressure after"
+            f" {self.stand.safety.safe_state_timeout_s:g} s"
+        )
 
     def _valve_null(self) -> None:
         self.io.set_valve_current(0.0)
         self._valve_current_a = 0.0
-        self._tick(control=False)
+        self._safing_tick(control=False)
 
     def _direct_safe_actions(self, beacon: bool) -> None:
         """The last line: each action on its own, so one failing does not stop the others."""
         actions: list[tuple[str, Callable[[], None]]] = [
             ("valve null", lambda: self.io.set_valve_current(0.0)),
-            ("drive disable", self.io.drive.disable),
             (
                 "pump unload",
                 lambda: self.io.set_lines(unload_valve=False, pump_run=False, beacon=beacon),
             ),
         ]
+        if not self._drive_lost:
+            actions.append(("drive disable", self.io.drive.disable))
         for name, action in actions:
             try:
                 action()
             except Exception as exc:
                 self._event("error", "safing", "runner", f"{name} failed: {exc}")
         self._motor.enabled = False
+
+
+class _SafingError(RuntimeError):
+    """A stage of the safe-state procedure that did not reach its end state in time."""
 
 
 CONTROL_COLUMNS = (

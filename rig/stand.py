@@ -20,11 +20,16 @@ from rig.safety import InterlockInputs
 MotorMode = Literal["velocity", "position", "torque"]
 
 
+def _named(device: str, message: str) -> str:
+    """`device: message`, unless the driver's message already starts with the same name."""
+    return message if message.startswith(f"{device}: ") else f"{device}: {message}"
+
+
 class DeviceSilentError(Exception):
     """A device stopped answering within its timeout (the watchdog trips on it)."""
 
     def __init__(self, device: str, message: str) -> None:
-        super().__init__(f"{device}: {message}")
+        super().__init__(_named(device, message))
         self.device = device
 
 
@@ -32,7 +37,7 @@ class DeviceFaultError(Exception):
     """A device reports a fault of its own (a drive fault with its EMCY code, say)."""
 
     def __init__(self, device: str, message: str) -> None:
-        super().__init__(f"{device}: {message}")
+        super().__init__(_named(device, message))
         self.device = device
 
 
@@ -210,6 +215,9 @@ class StandIO(Protocol):
     def read_interlocks(self) -> InterlockInputs:
         """The safety chain and the cylinder coding plug."""
         ...
+
+    def wait_s(self, duration_s: float) -> None:
+        """Let time pass without reading a block: the safe state's wait when the scan is lost."""
 
     def pace_realtime(self, on: bool) -> None:
         """Run at the wall clock's pace (the real stand always does; a held simulation too)."""

@@ -395,6 +395,9 @@ class DriverStand:
     def _state(self, ports: Mapping[str, int], line: DigitalLine) -> bool:
         return bool(self._field(ports, line)) == (line.active == "high")
 
+    def wait_s(self, duration_s: float) -> None:
+        self.daq.port.wait_s(duration_s)
+
     def pace_realtime(self, on: bool) -> None:
         if self._pace is not None:
             self._pace(on)

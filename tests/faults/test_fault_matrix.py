@@ -72,6 +72,13 @@ def test_trip_fault_ends_safe_logged_and_exit_1(
     assert causes, f"no trip logged after {fault}"
     assert causes[0].kind in kinds, (causes[0].kind, causes[0].message)
     assert 0 <= safe_after(result, FAULT_TIME_S) <= bound_s
+    (safe,) = [event for event in result.events if event.kind == "safe"]
+    assert "supply vented" in safe.message, safe.message
+    if spec.startswith("can-silence"):
+        # a drive that does not answer cannot be confirmed disabled; the rest still is
+        assert safe.severity == "warning" and "not confirmed: drive disabled" in safe.message
+    else:
+        assert safe.severity == "info", safe.message
     with h5py.File(result.log, "r") as log:
         assert log["status"][()].decode() == result.status
         events = log["events"][()]

@@ -76,6 +76,8 @@ class FakeDrive:
         self.quick_stopping = True
 
     def disable(self) -> None:
+        if self.silent_at_s is not None and self.clock[0] >= self.silent_at_s:
+            raise DeviceSilentError("drive", "no TPDO within 20 ms")
         self.enabled = False
 
     def close(self) -> None:
@@ -228,6 +230,9 @@ class FakeStand:
 
     def pace_realtime(self, on: bool) -> None:
         self.paced = on
+
+    def wait_s(self, duration_s: float) -> None:
+        self._advance(duration_s)
 
     def read_interlocks(self) -> InterlockInputs:
         estop_open = self.estop_open_at_s is not None and self.clock[0] >= self.estop_open_at_s

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from rig.config import load_stand
-from rig.runner import Runner, RunOptions
+from rig.runner import Event, Runner, RunOptions, RunOutcome
 from rig.sequence import (
     CheckResult,
     Plan,
@@ -193,6 +193,41 @@ def test_drive_fault_trips() -> None:
     outcome = Runner(fake, STAND, ramp_hold_plan(), options()).execute()
     assert outcome.status == "tripped"
     assert "0x2310" in outcome.cause
+    assert_safe(fake)
+
+
+def safe_event(outcome: RunOutcome) -> Event:
+    (safe,) = [event for event in outcome.events if event.kind == "safe"]
+    return safe
+
+
+def test_a_silent_drive_is_left_unconfirmed_and_the_supply_still_vents() -> None:
+    fake = FakeStand(STAND)
+    fake.drive.silent_at_s = 1.0
+    outcome = Runner(fake, STAND, ramp_hold_plan(), options()).execute()
+    assert outcome.status == "tripped"
+    safe = safe_event(outcome)
+    assert safe.severity == "warning"
+    assert "supply vented" in safe.message
+    assert "not confirmed: drive disabled" in safe.message
+    # the pressure switch (1500 psi of 2500, 50 ms time constant) opens after about 25 ms
+    assert outcome.safe_time_s is not None and 0.015 < outcome.safe_time_s < 0.5
+    assert fake.pressure_psi < 1500.0
+    assert fake.valve_current_a == 0.0
+    assert not fake.lines["pump_run"] and not fake.lines["unload_valve"]
+
+
+def test_a_scan_lost_while_safing_still_waits_for_the_vent_on_the_interlock_lines() -> None:
+    fake = FakeStand(STAND)
+    fake.read_error_at_s = 0.9
+    outcome = Runner(fake, STAND, ramp_hold_plan(), options()).execute()
+    assert outcome.status == "aborted"
+    assert any("waiting on the interlock lines" in event.message for event in outcome.events)
+    safe = safe_event(outcome)
+    assert safe.severity == "info", safe.message
+    assert "supply vented" in safe.message
+    assert outcome.safe_time_s is not None and 0.015 < outcome.safe_time_s < 0.5
+    assert fake.pressure_psi < 1500.0
     assert_safe(fake)
 
 
