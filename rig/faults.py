@@ -8,6 +8,7 @@ the run (default 0); ARGS are comma-separated.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -131,8 +132,10 @@ def parse_fault(text: str, stand: StandConfig) -> FaultSpec:
         raise RigInputError(
             f"--fault {text!r}: the time {time_text!r} is not a number of seconds"
         ) from None
-    if time_s < 0:
-        raise RigInputError(f"--fault {text!r}: the time must not be negative")
+    if not math.isfinite(time_s) or time_s < 0:
+        raise RigInputError(
+            f"--fault {text!r}: the time must be a finite, non-negative number of seconds"
+        )
     given = [part.strip() for part in argument_text.split(",")] if argument_text else []
     if len(given) > len(kind.arguments):
         raise RigInputError(
@@ -153,6 +156,8 @@ def parse_fault(text: str, stand: StandConfig) -> FaultSpec:
             number = float(value)
         except ValueError:
             raise RigInputError(f"--fault {text!r}: {name} {value!r} is not a number") from None
+        if not math.isfinite(number):
+            raise RigInputError(f"--fault {text!r}: {name} must be a finite number")
         if arg_kind == "fraction" and not 0 <= number <= 1:
             raise RigInputError(f"--fault {text!r}: {name} must lie between 0 and 1")
         if arg_kind in ("factor", "seconds") and number <= 0:

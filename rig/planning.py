@@ -1,8 +1,9 @@
 """Resolve a run request into a checked plan, before any device is touched.
 
 `rig preview` and `rig run` share this, so `rig run` refuses exactly what
-the preview refuses: violations of the stand's ratings, faults asked of the
-hardware, gates nobody can answer, destructive steps the stand forbids.
+the preview refuses for the same backend: violations of the stand's ratings,
+faults asked of the hardware, destructive steps the stand forbids on the
+hardware; `rig run` also refuses gates nobody can answer.
 """
 
 from __future__ import annotations
@@ -64,6 +65,17 @@ def prepare(request: RunRequest) -> Prepared:
     faults = parse_faults(request.faults, stand)
     if faults and request.backend != "sim":
         raise RigInputError("--fault injects faults into the simulated stand only (--backend sim)")
+    if request.backend == "hardware" and not stand.stand.allow_destructive:
+        check.violations += [
+            Violation(
+                "stand.allow_destructive",
+                f"a destructive step on the hardware needs stand.allow_destructive = true"
+                f" in {stand.source}",
+                step.name,
+            )
+            for step in plan.steps
+            if step.destructive
+        ]
     return Prepared(experiment, params, stand, plan, check, faults, scan_rate_hz)
 
 
@@ -75,12 +87,6 @@ def refuse_if_unsafe(prepared: Prepared, request: RunRequest) -> None:
     if has_gates and not request.yes and not sys.stdin.isatty():
         raise RigInputError(
             "the plan has operator gates and no terminal to answer them: give --yes to answer them"
-        )
-    destructive = any(step.destructive for step in prepared.plan.steps)
-    if destructive and request.backend == "hardware" and not prepared.stand.stand.allow_destructive:
-        raise RigInputError(
-            f"{prepared.stand.source}: stand.allow_destructive is false, and the plan has"
-            " destructive steps"
         )
 
 

@@ -5,6 +5,11 @@ load, cylinder force at relief pressure, stroke, flow against the pump, motor
 speed and torque, screw travel, side load, and the DAQ's aggregate scan rate.
 A violation names the experiment parameter it came from, so the operator
 knows what to change; `rig run` refuses exactly what this refuses.
+
+A force command also asks for flow: the load path gives way and the oil in
+the loaded chamber compresses as the force rises. Where that flow is more
+than the servo valve can pass at the pressure drop left to it, the step is
+not refused but warned about: the force will fall short of its command.
 """
 
 from __future__ import annotations
@@ -22,6 +27,11 @@ from rig.waveforms import peak
 
 #: Relative margin allowed over a rating before it counts as exceeded (rounding of inputs).
 RATING_TOLERANCE = 1e-6
+
+#: Samples per second at which a force command's flow is checked against the valve,
+#: and the most samples one command may take (long commands are checked more coarsely).
+FLOW_CHECK_RATE_HZ = 10_000.0
+FLOW_CHECK_MAX_SAMPLES = 2_000_000
 
 
 @dataclass(frozen=True)
@@ -69,6 +79,8 @@ class PlanCheck:
     plan: Plan
     rows: list[StepRow] = field(default_factory=list)
     violations: list[Violation] = field(default_factory=list)
+    #: What may run but will not do all it asks (a force the valve cannot follow).
+    warnings: list[Violation] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -83,9 +95,9 @@ def check_plan(plan: Plan, stand: StandConfig, scan_rate_hz: float) -> PlanCheck
     numbered = [(-1 - index, step) for index, step in enumerate(plan.preflight)]
     numbered += list(enumerate(plan.steps))
     for index, step in numbered:
-        before = len(result.violations)
-        flow = _check_step(step, stand, result)
-        for violation in result.violations[before:]:
+        before = len(result.violations), len(result.warnings)
+        flow = _check_step(step, stand, result, plan.article)
+        for violation in result.violations[before[0] :] + result.warnings[before[1] :]:
             object.__setattr__(violation, "step", step.name)
         result.rows.append(_row(index, step, flow))
     return result
@@ -107,7 +119,7 @@ def _check_scan_rate(stand: StandConfig, scan_rate_hz: float, result: PlanCheck)
             )
 
 
-def _check_step(step: Step, stand: StandConfig, result: PlanCheck) -> float | None:
+def _check_step(step: Step, stand: StandConfig, result: PlanCheck, article: str) -> float | None:
     add = result.violations.append
     if step.cylinder is not None and step.cylinder not in stand.cylinders:
         add(Violation("cylinder", f"the stand has no cylinder {step.cylinder!r}"))
@@ -122,6 +134,8 @@ def _check_step(step: Step, stand: StandConfig, result: PlanCheck) -> float | No
     flow = None
     if step.hydraulic is not None and step.cylinder is not None:
         flow = _check_hydraulic(step, step.hydraulic, step.cylinder, stand, add)
+        if step.hydraulic.mode == "force" and article == "screw":
+            flow = _check_force_flow(step, step.hydraulic, step.cylinder, stand, result.warnings)
     if step.motor is not None:
         motor_flow = _check_motor(step, step.motor, stand, add)
         if motor_flow is not None:
@@ -199,6 +213,77 @@ def _check_hydraulic(
             )
         )
     return flow
+
+
+def force_command_flow(
+    waveform: Any, cylinder_name: str, stand: StandConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Force, flow asked of the valve, and flow the valve can pass, over a force command.
+
+    The force path (rod, screw and frame in series, compliance C) gives way by
+    F C, and the oil in the loaded chamber (volume V at mid-stroke, bulk
+    modulus beta) compresses by V p / beta, so following dF/dt takes
+    Q = |dF/dt| (A C + V / (beta A)) through the valve. A valve rated Q_r at a
+    total drop dp_r passes Q_r sqrt(dp / dp_r), dp = p_s - p_L while the load
+    rises and p_s + p_L while it falls, with p_L = |F| / A and the supply at
+    relief. A is the loaded side's area: the cap end pushing, the annulus
+    pulling. Returns (force N, demand m^3/s, capacity m^3/s) sampled in time.
+    """
+    cylinder = stand.cylinders[cylinder_name]
+    train = stand.load_train
+    hydraulics = stand.hydraulics
+    duration_s = waveform.duration_s
+    samples = int(min(FLOW_CHECK_MAX_SAMPLES, max(3, math.ceil(duration_s * FLOW_CHECK_RATE_HZ))))
+    t_s = np.linspace(0.0, duration_s, samples)
+    force_n = np.asarray(waveform.value(t_s), dtype=float)
+    rate_n_per_s = np.gradient(force_n, t_s) if duration_s > 0 else np.zeros_like(force_n)
+    compliance_m_per_n = (
+        1 / train.rod_stiffness_n_per_m
+        + 1 / train.screw_stiffness_n_per_m
+        + 1 / train.frame_stiffness_n_per_m
+    )
+    area_m2 = np.where(force_n >= 0, cylinder.cap_area_m2, cylinder.annulus_area_m2)
+    oil_m3 = area_m2 * cylinder.stroke_m / 2 + cylinder.dead_volume_m3
+    bulk_pa = hydraulics.oil.bulk_modulus_pa
+    demand_m3_s = np.abs(rate_n_per_s) * (
+        area_m2 * compliance_m_per_n + oil_m3 / (bulk_pa * area_m2)
+    )
+    load_pa = np.abs(force_n) / area_m2
+    rising = force_n * rate_n_per_s >= 0
+    supply_pa = hydraulics.pump.relief_pressure_pa
+    drop_pa = np.where(rising, supply_pa - load_pa, supply_pa + load_pa)
+    valve = hydraulics.servo_valve
+    capacity_m3_s = valve.rated_flow_m3_s * np.sqrt(
+        np.clip(drop_pa, 0.0, None) / valve.rated_pressure_drop_pa
+    )
+    return force_n, demand_m3_s, capacity_m3_s
+
+
+def _check_force_flow(
+    step: Step,
+    command: HydraulicCommand,
+    cylinder_name: str,
+    stand: StandConfig,
+    warnings: list[Violation],
+) -> float:
+    """Peak flow a force command asks for; a warning where the valve cannot pass it."""
+    force_n, demand, capacity = force_command_flow(command.waveform, cylinder_name, stand)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        share = np.where(demand > 0, demand / capacity, 0.0)
+    worst = int(np.argmax(share))
+    if share[worst] > 1 + RATING_TOLERANCE:
+        gal_min = "gal/min"
+        warnings.append(
+            Violation(
+                command.parameter or step.name,
+                f"following it needs {convert(float(demand[worst]), 'm^3/s', gal_min):.3g}"
+                f" gal/min at {_lbf(abs(float(force_n[worst])))}; the"
+                f" {stand.hydraulics.servo_valve.model} passes"
+                f" {convert(float(capacity[worst]), 'm^3/s', gal_min):.3g} gal/min there:"
+                " expect the force to fall short of its command",
+            )
+        )
+    return float(np.max(demand))
 
 
 def _check_motor(step: Step, command: MotorCommand, stand: StandConfig, add: Any) -> float | None:

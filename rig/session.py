@@ -17,7 +17,7 @@ import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import astuple, dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -142,8 +142,27 @@ def run(
             recorder.event(
                 fault.time_s, "info", "fault-scheduled", "sim", f"fault {fault.text()} scheduled"
             )
+        plan_warnings = [
+            Event(0.0, "warning", "preview", warning.step or "plan", warning.message)
+            for warning in prepared.check.warnings
+        ]
+        for warning in plan_warnings:
+            recorder.event(*astuple(warning))
         with _signals_to(runner), _quiet_interpreter(options.paced):
             outcome = runner.execute()
+        for fault in prepared.faults:
+            if fault.time_s > outcome.sim_time_s:
+                unfired = Event(
+                    outcome.sim_time_s,
+                    "warning",
+                    "fault-not-fired",
+                    "sim",
+                    f"fault {fault.text()} never fired: the run ended at"
+                    f" {outcome.sim_time_s:.3f} s",
+                )
+                outcome.events.append(unfired)
+                recorder.event(*astuple(unfired))
+        outcome.events[:0] = plan_warnings
         recorder.close(outcome.status)
         live.close()
     finally:

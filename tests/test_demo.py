@@ -24,6 +24,10 @@ def test_demo_runs_the_campaign_and_leaves_log_view_and_plot(
     levels = [level["level"] for level in report["results"]["levels"]]
     assert levels == ["L1", "L2", "startup", "shock"]
     assert open_log(report["log"]).results()["verdict"] == report["results"]["verdict"]
+    warned = {event["source"] for event in report["events"] if event["kind"] == "preview"}
+    assert "design shock (100 kip)" in warned, "the preview's warning is carried by the run"
+    logged = {row["source"] for row in open_log(report["log"]).events() if row["kind"] == "preview"}
+    assert warned == logged
 
 
 def test_demo_tells_the_operator_where_everything_is(

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from rich.markup import escape
 from rich.table import Table
 
 from rig.cli.common import console, print_json
@@ -18,6 +19,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     preview = subparsers.add_parser("preview", help="expand a plan and check it against the stand")
     add_plan_arguments(preview)
     preview.add_argument("--config", default=DEFAULT_STAND, metavar="STAND.toml")
+    preview.add_argument(
+        "--backend",
+        choices=("sim", "hardware"),
+        default="sim",
+        help="check as for a run on this backend (the hardware needs destructive steps allowed)",
+    )
     preview.set_defaults(handler=_preview)
 
 
@@ -61,6 +68,9 @@ def _preview(args: argparse.Namespace) -> int:
             {"parameter": v.parameter, "message": v.message, "step": v.step}
             for v in check.violations
         ],
+        "warnings": [
+            {"parameter": w.parameter, "message": w.message, "step": w.step} for w in check.warnings
+        ],
     }
     if args.json:
         print_json(payload)
@@ -87,11 +97,16 @@ def _print_preview(payload: dict[str, Any]) -> None:
             flow,
         )
     console.print(table)
+    for warning in payload["warnings"]:
+        console.print(f"[bold yellow]warning[/] {escape(_finding(warning))}")
     if payload["ok"]:
         console.print("[bold green]ok[/]: every step is within the stand's ratings")
         return
     for violation in payload["violations"]:
-        where = f" [{violation['step']}]" if violation["step"] else ""
-        console.print(
-            f"[bold red]refused[/]{where} {violation['parameter']}: {violation['message']}"
-        )
+        console.print(f"[bold red]refused[/] {escape(_finding(violation))}")
+
+
+def _finding(finding: dict[str, Any]) -> str:
+    """`parameter (step S): message` of a violation or a warning."""
+    where = f" (step {finding['step']})" if finding["step"] else ""
+    return f"{finding['parameter']}{where}: {finding['message']}"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -68,3 +69,37 @@ def test_out_of_rating_is_refused_naming_the_parameter(
     named = [v for v in report["violations"] if v["parameter"] == parameter]
     assert named, report["violations"]
     assert any(words in v["message"] for v in named)
+
+
+def test_run_refuses_what_preview_refuses_before_anything_is_written(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    arguments = ["run", "transient", "--set", "peak_force=120 kip", "--yes", "--out", str(tmp_path)]
+    assert main(arguments) == 2
+    message = capsys.readouterr().err.strip()
+    assert len(message.splitlines()) == 1 and "peak_force" in message
+    assert not tmp_path.exists() or not list(tmp_path.iterdir())
+
+
+def test_destructive_steps_on_the_hardware_are_refused_by_preview_and_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    status, report = preview(capsys, "transient", "--backend", "hardware")
+    assert status == 2
+    refused = {
+        v["step"] for v in report["violations"] if v["parameter"] == "stand.allow_destructive"
+    }
+    destructive = {row["name"] for row in report["steps"] if row["destructive"]}
+    assert destructive and refused == destructive
+    assert preview(capsys, "transient", "--backend", "sim")[0] == 0, "the simulated stand may"
+    arguments = ["run", "transient", "--backend", "hardware", "--yes", "--out", str(tmp_path)]
+    assert main(arguments) == 2
+    assert "stand.allow_destructive" in capsys.readouterr().err
+
+
+def test_a_plan_with_gates_and_no_terminal_needs_yes(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr("sys.stdin.isatty", lambda: False)
+    assert main(["run", "transient", "--out", str(tmp_path)]) == 2
+    assert "--yes" in capsys.readouterr().err

@@ -1,0 +1,47 @@
+"""`--fault` input: a spec that cannot be injected is refused; one that never fires is said."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from rig.cli import main
+
+
+@pytest.mark.parametrize(
+    ("spec", "named"),
+    [
+        ("bogus@1", "unknown fault kind"),
+        ("estop@abc", "not a number of seconds"),
+        ("estop@-1", "finite, non-negative"),
+        ("estop@nan", "finite, non-negative"),
+        ("estop@inf", "finite, non-negative"),
+        ("tick-overrun@1:nan", "finite number"),
+        ("valve-stuck@1:1.5", "between 0 and 1"),
+        ("sensor-open@1:no_such_channel", "not an analog channel"),
+        ("estop@1:x", "takes 0 argument(s)"),
+    ],
+)
+def test_a_bad_fault_spec_exits_2_with_one_line_naming_it(
+    spec: str, named: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    arguments = ["run", "load_tracking", "--yes", "--out", str(tmp_path), "--fault", spec]
+    assert main(arguments) == 2
+    message = capsys.readouterr().err.strip()
+    assert len(message.splitlines()) == 1, message
+    assert spec in message and named in message
+    assert not list(tmp_path.iterdir()), "nothing is written for a refused run"
+
+
+def test_a_fault_after_the_run_ended_is_reported_as_never_fired(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    arguments = ["run", "load_tracking", "--set", "cycles=2", "--yes", "--json"]
+    status = main([*arguments, "--out", str(tmp_path), "--fault", "estop@1000"])
+    report = json.loads(capsys.readouterr().out)
+    assert status == 0 and report["status"] == "completed"
+    (unfired,) = [event for event in report["events"] if event["kind"] == "fault-not-fired"]
+    assert unfired["severity"] == "warning"
+    assert "estop@1000 never fired" in unfired["message"]

@@ -1,0 +1,87 @@
+"""The flow a force command asks of the servo valve, against hand calculations in inch-pounds.
+
+The large cylinder: 8 in bore, 2 in rod, 2 in stroke, 10 in^3 dead volume;
+the force path 9e6 (rod), 1e6 (screw) and 2e6 (frame) lbf/in in series; oil
+at 200,000 psi; a Moog 631 of 26 gal/min at 1000 psi total drop on a
+2500 psi relief (configs/stand.toml).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from rig.cli import main
+from rig.config import load_stand
+from rig.preview import force_command_flow
+from rig.units import convert
+from rig.waveforms import Ramp
+
+STAND = load_stand(Path(__file__).resolve().parents[2] / "configs" / "stand.toml")
+LBF_N = 4.4482216152605
+CUBIC_INCHES_PER_GALLON = 231.0
+
+CAP_AREA_IN2 = math.pi * 8.0**2 / 4
+ANNULUS_AREA_IN2 = math.pi * (8.0**2 - 2.0**2) / 4
+COMPLIANCE_IN_PER_LBF = 1 / 9e6 + 1 / 1e6 + 1 / 2e6
+
+
+def expected_demand_gal_min(rate_lbf_s: float, area_in2: float) -> float:
+    oil_in3 = area_in2 * 1.0 + 10.0
+    in3_per_s = rate_lbf_s * (area_in2 * COMPLIANCE_IN_PER_LBF + oil_in3 / (200_000.0 * area_in2))
+    return in3_per_s * 60.0 / CUBIC_INCHES_PER_GALLON
+
+
+def gal_min(flow_m3_s: float) -> float:
+    return convert(flow_m3_s, "m^3/s", "gal/min")
+
+
+def test_a_rising_push_asks_rate_times_give_and_gets_the_drop_left_to_the_valve() -> None:
+    # 0 -> 10 kip at 100 kip/s
+    ramp = Ramp(0.0, 10_000 * LBF_N, 0.1)
+    force, demand, capacity = force_command_flow(ramp, "large", STAND)
+    assert convert(float(force[-1]), "N", "lbf") == pytest.approx(10_000.0)
+    assert gal_min(demand[len(demand) // 2]) == pytest.approx(
+        expected_demand_gal_min(100_000.0, CAP_AREA_IN2), rel=1e-6
+    )
+    load_psi = 10_000.0 / CAP_AREA_IN2
+    assert gal_min(capacity[-1]) == pytest.approx(
+        26.0 * math.sqrt((2500.0 - load_psi) / 1000.0), rel=1e-6
+    )
+    assert gal_min(capacity[0]) == pytest.approx(26.0 * math.sqrt(2.5), rel=1e-6)
+
+
+def test_a_falling_push_is_helped_by_the_load_pressure() -> None:
+    ramp = Ramp(10_000 * LBF_N, 0.0, 0.1)
+    _, _, capacity = force_command_flow(ramp, "large", STAND)
+    load_psi = 10_000.0 / CAP_AREA_IN2
+    assert gal_min(capacity[0]) == pytest.approx(
+        26.0 * math.sqrt((2500.0 + load_psi) / 1000.0), rel=1e-6
+    )
+
+
+def test_a_pull_loads_the_annulus() -> None:
+    ramp = Ramp(0.0, -10_000 * LBF_N, 0.1)
+    _, demand, capacity = force_command_flow(ramp, "large", STAND)
+    assert gal_min(demand[len(demand) // 2]) == pytest.approx(
+        expected_demand_gal_min(100_000.0, ANNULUS_AREA_IN2), rel=1e-6
+    )
+    load_psi = 10_000.0 / ANNULUS_AREA_IN2
+    assert gal_min(capacity[-1]) == pytest.approx(
+        26.0 * math.sqrt((2500.0 - load_psi) / 1000.0), rel=1e-6
+    )
+
+
+def test_preview_warns_of_the_steps_the_valve_cannot_follow_and_only_those(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["preview", "transient", "--json"]) == 0, "a warning does not refuse"
+    report = json.loads(capsys.readouterr().out)
+    warned = {warning["step"] for warning in report["warnings"]}
+    assert {"startup transient (80 kip)", "design shock (100 kip)"} <= warned
+    assert not any(step.startswith(("L1", "L2")) for step in warned)
+    shock = next(row for row in report["steps"] if row["name"] == "design shock (100 kip)")
+    assert shock["flow_gal_min"] > 26.0, "the shock asks for more than the valve's rating"
