@@ -347,6 +347,8 @@ class Runner:
         self._scans = 0
         #: Time waited without a scan (a safe-state procedure that lost its tick).
         self._unscanned_s = 0.0
+        #: A confirmed destructive gate covers the destructive steps that follow it directly.
+        self._destructive_confirmed = False
         self._acquiring = False
         self._blind = False
         self._drive_lost = False
@@ -567,6 +569,10 @@ class Runner:
             sink.step_started(index, step.name, step.kind.value, record.t_start_s)
         if self.progress is not None:
             self.progress(self.time_s, step.name)
+        if step.kind is not StepKind.GATE:
+            if step.destructive and not self._destructive_confirmed:
+                self._confirm(step, f"Step {step.name!r} is destructive. Run it?")
+            self._destructive_confirmed = step.destructive and self._destructive_confirmed
         handler = {
             StepKind.GATE: self._gate,
             StepKind.SET_DEVICE: self._set_device,
@@ -667,6 +673,16 @@ class Runner:
         self._motor_speed_error.reset()
 
     def _gate(self, step: Step) -> str:
+        self._confirm(step, step.prompt)
+        self._destructive_confirmed = step.destructive
+        return "confirmed"
+
+    def _confirm(self, step: Step, prompt: str) -> None:
+        """Ask before `step`; a destructive one also needs the stand to allow it on hardware.
+
+        A destructive step that no confirmed gate leads straight into is asked
+        about itself, so no plan can reach one unasked.
+        """
         if (
             step.destructive
             and self.options.backend == "hardware"
@@ -675,10 +691,9 @@ class Runner:
             raise _StopRunError(
                 "aborted", f"{step.name}: destructive steps are not allowed on this stand", False
             )
-        if self._ask(step.prompt):
-            self._event("info", "gate", "operator", f"{step.name}: confirmed")
-            return "confirmed"
-        raise _StopRunError("aborted", f"{step.name}: the operator declined", False, "abort")
+        if not self._ask(prompt):
+            raise _StopRunError("aborted", f"{step.name}: the operator declined", False, "abort")
+        self._event("info", "gate", "operator", f"{step.name}: confirmed")
 
     def _set_device(self, step: Step) -> str:
         settings = dict(step.settings)

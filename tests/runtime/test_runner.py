@@ -231,6 +231,30 @@ def test_a_scan_lost_while_safing_still_waits_for_the_vent_on_the_interlock_line
     assert_safe(fake)
 
 
+def destructive_plan(with_gate: bool) -> Plan:
+    push = ramp("push", "large", "force", 0.0, 20_000 * LBF, 40_000 * LBF, destructive=True)
+    steps = (gate("about to push", "Push? It may damage the screw.", destructive=True),) * with_gate
+    return Plan("test", (*steps, push, hold("rest", "large", "force", 0.0, 0.2)))
+
+
+def test_a_destructive_step_no_gate_leads_into_is_asked_about_itself() -> None:
+    fake = FakeStand(STAND)
+    fake.operator.answers = [False]
+    outcome = Runner(fake, STAND, destructive_plan(with_gate=False), options(yes=False)).execute()
+    assert outcome.status == "aborted" and "declined" in outcome.cause
+    assert fake.operator.asked == ["Step 'push' is destructive. Run it?"]
+    assert fake.force_n == pytest.approx(0.0, abs=100.0), "nothing was pushed"
+    assert_safe(fake)
+
+
+def test_a_destructive_gate_covers_the_destructive_step_it_leads_into() -> None:
+    fake = FakeStand(STAND)
+    fake.operator.answers = [True]
+    outcome = Runner(fake, STAND, destructive_plan(with_gate=True), options(yes=False)).execute()
+    assert outcome.status == "completed"
+    assert fake.operator.asked == ["Push? It may damage the screw."]
+
+
 def test_side_load_setting_reaches_the_operator() -> None:
     fake = FakeStand(STAND)
     plan = Plan("test", (set_device("side", side_load_n=1000 * LBF),))
