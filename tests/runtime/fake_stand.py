@@ -171,6 +171,7 @@ class FakeStand:
         self.scans_per_tick = 1
         self.scans = 0
         self.valve_history: list[float] = []
+        self.force_history: list[tuple[float, float]] = []
 
     def configure_acquisition(self, scan_rate_hz: float, scans_per_tick: int) -> float:
         self.scan_rate_hz, self.scans_per_tick = scan_rate_hz, scans_per_tick
@@ -209,6 +210,7 @@ class FakeStand:
         if loaded and not stuck:
             self.force_n += FORCE_RATE_N_PER_S_PER_A * self.valve_current_a * dt_s
         self.drive.advance(dt_s)
+        self.force_history.append((self.clock[0], self.force_n))
 
     def _sample(self) -> np.ndarray:
         values = np.zeros(len(self.analog))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rig.config import load_stand
@@ -89,6 +90,19 @@ def test_step_limit_stop_unloads_at_bounded_rate() -> None:
     # 30 kip at 200 kip/s takes 0.15 s; safe within that plus the drive and valve steps.
     assert outcome.safe_time_s is not None and outcome.safe_time_s < 0.5
     assert_safe(fake)
+    assert fake.lines["beacon"], "a trip leaves the beacon lit"
+    trip_s = next(event.t_s for event in outcome.events if event.kind == "safing")
+    unloading = np.array([(t, f) for t, f in fake.force_history if t >= trip_s])
+    window = 20  # 10 ms of 2 kHz scans
+    rates_lbf_s = np.diff(unloading[::window, 1]) / np.diff(unloading[::window, 0]) / LBF
+    assert rates_lbf_s.min() > -1.1 * 200_000, "the unload keeps to its bounded rate"
+    assert unloading[-1, 1] / LBF < 0.01 * 100_000, "and ends unloaded"
+
+
+def test_a_completed_run_ends_with_the_beacon_off() -> None:
+    fake = FakeStand(STAND)
+    assert Runner(fake, STAND, ramp_hold_plan(), options()).execute().status == "completed"
+    assert not fake.lines["beacon"]
 
 
 def test_estop_interlocks_at_once() -> None:
