@@ -421,11 +421,17 @@ class Das16Driver:
     # --- internals -----------------------------------------------------------------------
 
     def _fill(self, needed: int) -> None:
-        """Drain the FIFO into the buffer until `needed` words are held, waiting as needed."""
+        """Drain the FIFO into the buffer until `needed` words are held, waiting as needed.
+
+        The FIFO is emptied at every call, even when the buffer already holds
+        enough: a reader that falls behind then builds its backlog here, where
+        `backlog_scans` shows it to the watchdog, and the FIFO overruns only
+        when one gap between reads outlasts its depth.
+        """
         port, base = self.port, self._base
         waited_idle_s = 0.0
         chunk_words = max(1, self.params.fifo_depth * 3 // 4)
-        while self._buffered < needed:
+        while True:
             status = port.inw(base + _FIFO_STATUS)
             if status & _FIFO_OVERRUN:
                 self.stop()
@@ -441,6 +447,9 @@ class Das16Driver:
                 self._chunks.append(words)
                 self._buffered += held
                 waited_idle_s = 0.0
+            if self._buffered >= needed:
+                return
+            if held:
                 continue
             if waited_idle_s > self.params.stall_timeout_s:
                 self.stop()

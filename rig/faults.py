@@ -66,7 +66,7 @@ FAULT_KINDS: dict[str, FaultKind] = {
             True,
             (("extra", "seconds"),),
             ("0.005",),
-            "every tick runs late by this much",
+            "each tick's work takes this long: past the tick period the loop falls behind",
         ),
         FaultKind(
             "sensor-noise",

@@ -347,6 +347,8 @@ class Runner:
         self._scans = 0
         #: Time waited without a scan (a safe-state procedure that lost its tick).
         self._unscanned_s = 0.0
+        #: Scan time read but not yet processed, behind the newest block.
+        self._backlog_s = 0.0
         #: A confirmed destructive gate covers the destructive steps that follow it directly.
         self._destructive_confirmed = False
         self._acquiring = False
@@ -387,6 +389,16 @@ class Runner:
     def time_s(self) -> float:
         """Run time of the newest scan."""
         return self._scans / self._scan_rate_hz + self._unscanned_s
+
+    @property
+    def stand_time_s(self) -> float:
+        """The stand's time now: the newest scan read plus what waits behind it unread.
+
+        Equal to `time_s` while the loop keeps up; ahead of it by the backlog
+        when the loop falls behind. Events are stamped with it, and the safe
+        state's time is measured in it.
+        """
+        return self.time_s + self._backlog_s
 
     @property
     def control_columns(self) -> tuple[tuple[str, str], ...]:
@@ -769,6 +781,7 @@ class Runner:
         block = self.io.read_block()
         values = block.values
         self._scans = block.first_scan + values.shape[0]
+        self._backlog_s = block.backlog_scans / self._scan_rate_hz
         self._ticks += 1
         t_s = self.time_s
         n_analog = values.shape[1]
@@ -1125,7 +1138,7 @@ class Runner:
     def _event(
         self, severity: str, kind: str, source: str, message: str, t_s: float | None = None
     ) -> None:
-        event = Event(self.time_s if t_s is None else t_s, severity, kind, source, message)
+        event = Event(self.stand_time_s if t_s is None else t_s, severity, kind, source, message)
         self.events.append(event)
         for sink in self.sinks:
             sink.event(event.t_s, severity, kind, source, message)
@@ -1194,7 +1207,7 @@ class Runner:
         the closing `safe` event lists what was done and what could not be
         confirmed. `lost_device` names a device whose failure ended the run.
         """
-        start = self.time_s
+        start = self.stand_time_s
         if self.machine.can("safe"):
             self.machine.fire("safe")
         done: list[str] = []
@@ -1226,7 +1239,7 @@ class Runner:
         finally:
             if unconfirmed:
                 self._direct_safe_actions(beacon=tripped)
-        self._safe_time_s = self.time_s - start
+        self._safe_time_s = self.stand_time_s - start
         if self.machine.can("tripped") and tripped:
             self.machine.fire("tripped")
         elif self.machine.can("done"):

@@ -41,7 +41,8 @@ TRIP_FAULTS = [
     ("can-silence@{t}", {"device"}, 0.5),
     ("conditioner-silence@{t}", {"device"}, 1.0),
     ("screw-jam@{t}", {"error", "limit"}, 1.5),
-    ("tick-overrun@{t}:0.005", {"watchdog", "device"}, 1.0),
+    ("tick-overrun@{t}:0.005", {"watchdog"}, 1.0),
+    ("tick-overrun@{t}:0.02", {"device"}, 1.0),
 ]
 
 
@@ -59,7 +60,9 @@ def safe_after(result: RunResult, fault_time_s: float) -> float:
 
 
 @pytest.mark.parametrize(
-    ("spec", "kinds", "bound_s"), TRIP_FAULTS, ids=[case[0].split("@")[0] for case in TRIP_FAULTS]
+    ("spec", "kinds", "bound_s"),
+    TRIP_FAULTS,
+    ids=[case[0].replace("@{t}", "") for case in TRIP_FAULTS],
 )
 def test_trip_fault_ends_safe_logged_and_exit_1(
     spec: str, kinds: set[str], bound_s: float, tmp_path: Path

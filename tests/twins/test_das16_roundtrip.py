@@ -138,6 +138,21 @@ def test_a_fifo_not_drained_in_time_overruns_and_the_driver_says_so() -> None:
         driver.read_block(1)
 
 
+def test_a_reader_that_falls_behind_keeps_the_fifo_empty_and_shows_its_backlog() -> None:
+    # 16 inputs at 1 kHz fill the 512-sample FIFO in 32 ms; each read comes 20 ms after
+    # the last and takes 1 ms of scans, so the backlog grows by 19 scans a read.
+    driver, twin, bus = make_card(constant_source([1.0] * 16), fifo_depth=512)
+    driver.configure_scan(range(16), 1000.0, 8)
+    driver.start()
+    driver.read_block(1)
+    for read in range(1, 11):
+        bus.wait_s(0.02)
+        block = driver.read_block(1)
+        assert block.first_scan == read, "no scan is lost or skipped"
+        assert driver.backlog_scans == pytest.approx(19 * read, abs=1)
+    assert twin.time_s == pytest.approx(0.201, abs=2e-3)
+
+
 def test_channel_tags_out_of_sequence_are_reported() -> None:
     driver, _, bus = make_card(constant_source([1.0] * 16))
     driver.configure_scan(range(4), 1000.0, 8)
