@@ -24,7 +24,6 @@ files (columns `t_s,position_in` and `t_s,force_lbf`).
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 from experiments.common import (
@@ -42,7 +41,18 @@ from rig.errors import RigInputError
 from rig.params import Parameter, ParameterSet
 from rig.preview import Violation
 from rig.sequence import HydraulicCommand, MotorCommand, Plan, Step, preflight, profile, ramp
-from rig.waveforms import Hold, Ramp, Scaled, Sequence, Sine, Waveform, Window, at, load_profile
+from rig.waveforms import (
+    Hold,
+    Ramp,
+    Scaled,
+    Sequence,
+    Sine,
+    Waveform,
+    Window,
+    at,
+    load_profile,
+    split_profile_source,
+)
 
 CYLINDER = "medium"
 #: The standard sequence's segments: (name, start s, duration s).
@@ -59,10 +69,16 @@ STEP_EDGE_S = 0.1
 
 PARAMETERS = (
     Parameter(
-        "profile", "text", "standard", "position profile: 'standard' or a CSV (t_s, position_in)"
+        "profile",
+        "text",
+        "standard",
+        "position profile: 'standard', a CSV (t_s, position_in) or FILE.h5:/dataset in inches",
     ),
     Parameter(
-        "load_profile", "text", "standard", "force profile: 'standard' or a CSV (t_s, force_lbf)"
+        "load_profile",
+        "text",
+        "standard",
+        "force profile: 'standard', a CSV (t_s, force_lbf) or FILE.h5:/dataset in lbf",
     ),
     Parameter(
         "phase_target", "quantity", "20 deg", "largest phase lag allowed at 1 Hz", unit="deg"
@@ -116,16 +132,20 @@ def standard_load() -> Waveform:
 
 def _profiles(params: ParameterSet) -> tuple[Waveform, Waveform]:
     return (
-        _profile(params, "profile", standard_position, "position_in", IN_M),
-        _profile(params, "load_profile", standard_load, "force_lbf", LBF_N),
+        _profile(params, "profile", standard_position, "position_in", "in", IN_M),
+        _profile(params, "load_profile", standard_load, "force_lbf", "lbf", LBF_N),
     )
 
 
-def _profile(params: ParameterSet, name: str, standard: Any, column: str, scale: float) -> Waveform:
+def _profile(
+    params: ParameterSet, name: str, standard: Any, column: str, units: str, scale: float
+) -> Waveform:
+    """The standard profile, a CSV column, or a dataset of an HDF5 file (`FILE.h5:/path`)."""
     if params[name] == "standard":
         return standard()
+    path, dataset = split_profile_source(params[name])
     try:
-        return load_profile(Path(params[name]), column, scale)
+        return load_profile(path, dataset or column, scale, units)
     except RigInputError as exc:
         raise RigInputError(f"parameter {name!r}: {exc}") from None
 
@@ -178,7 +198,7 @@ def validate(params: ParameterSet, stand: StandConfig) -> list[Violation]:
     violations = []
     for name in ("profile", "load_profile"):
         value = params[name]
-        if value != "standard" and not Path(value).is_file():
+        if value != "standard" and not split_profile_source(value)[0].is_file():
             violations.append(Violation(name, f"no such profile file {value!r} (or 'standard')"))
     return violations
 

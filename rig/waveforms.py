@@ -499,18 +499,31 @@ class Profile:
         return Profile(times, np.interp(times, self.times_s, self.values), self.source)
 
 
-def load_profile(path: str | Path, column: str, scale: float = 1.0) -> Profile:
+def split_profile_source(text: str) -> tuple[Path, str | None]:
+    """`FILE.csv`, `FILE.h5` or `FILE.h5:/dataset/path`: the file, and the dataset if named."""
+    for suffix in (".h5:", ".hdf5:"):
+        at = text.lower().rfind(suffix)
+        if at >= 0:
+            split = at + len(suffix) - 1
+            return Path(text[:split]), text[split + 1 :] or None
+    return Path(text), None
+
+
+def load_profile(
+    path: str | Path, column: str, scale: float = 1.0, units: str | None = None
+) -> Profile:
     """A profile from a CSV file (a `t_s` column and `column`) or an HDF5 dataset.
 
     For HDF5, `column` is a dataset path of a sample-clocked series with
-    `rate_hz` and `t0_s` attributes (as in a rig log). `scale` converts the
-    file's unit into the loop's SI unit.
+    `rate_hz` and `t0_s` attributes (as in a rig log, `/channels/<name>`);
+    a dataset whose `units` attribute is not `units` is refused. `scale`
+    converts the file's unit into the loop's SI unit.
     """
     path = Path(path)
     if not path.is_file():
         raise RigInputError(f"{path}: no such profile file")
     if path.suffix.lower() in {".h5", ".hdf5"}:
-        return _load_hdf5_profile(path, column, scale)
+        return _load_hdf5_profile(path, column, scale, units)
     with path.open(newline="") as handle:
         reader = csv.DictReader(handle)
         if reader.fieldnames is None or "t_s" not in reader.fieldnames:
@@ -529,17 +542,24 @@ def load_profile(path: str | Path, column: str, scale: float = 1.0) -> Profile:
     return Profile(times, values * scale, str(path))
 
 
-def _load_hdf5_profile(path: Path, dataset: str, scale: float) -> Profile:
+def _load_hdf5_profile(path: Path, dataset: str, scale: float, units: str | None) -> Profile:
     try:
         with h5py.File(path, "r") as handle:
-            if dataset not in handle:
-                raise RigInputError(f"{path}: no dataset {dataset!r}")
-            node = handle[dataset]
+            node = handle.get(dataset)
+            if not isinstance(node, h5py.Dataset) or node.ndim != 1:
+                raise RigInputError(f"{path}: no one-dimensional dataset {dataset!r}")
             values = np.asarray(node[()], dtype=float)
             rate_hz = float(node.attrs.get("rate_hz", 0.0))
             t0_s = float(node.attrs.get("t0_s", 0.0))
+            stored_units = node.attrs.get("units")
     except OSError as exc:
         raise RigInputError(f"{path}: not a readable HDF5 file ({exc})") from None
+    if isinstance(stored_units, bytes):
+        stored_units = stored_units.decode()
+    if units is not None and stored_units is not None and stored_units != units:
+        raise RigInputError(f"{path}:{dataset}: is in {stored_units!r}, expected {units!r}")
+    if values.size == 0:
+        raise RigInputError(f"{path}:{dataset}: the profile has no samples")
     if rate_hz <= 0:
         raise RigInputError(f"{path}:{dataset}: needs a positive rate_hz attribute")
     times = t0_s + np.arange(values.size) / rate_hz

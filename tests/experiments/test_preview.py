@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import h5py
+import numpy as np
 import pytest
 
 from rig.cli import main
@@ -103,3 +105,29 @@ def test_a_plan_with_gates_and_no_terminal_needs_yes(
     monkeypatch.setattr("sys.stdin.isatty", lambda: False)
     assert main(["run", "transient", "--out", str(tmp_path)]) == 2
     assert "--yes" in capsys.readouterr().err
+
+
+def test_duty_cycle_plays_profiles_from_a_log_s_series(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    t_s = np.arange(0.0, 10.0, 0.01)
+    path = tmp_path / "ascent.h5"
+    with h5py.File(path, "w") as log:
+        for name, values, units in (
+            ("axial_position", 0.5 * np.sin(2 * np.pi * 0.2 * t_s), "in"),
+            ("thrust_rod", 5000.0 + 2000.0 * np.sin(2 * np.pi * 0.2 * t_s), "lbf"),
+        ):
+            series = log.create_dataset(f"/channels/{name}", data=values)
+            series.attrs.update({"rate_hz": 100.0, "t0_s": 0.0, "units": units})
+    status, report = preview(
+        capsys,
+        "duty_cycle",
+        "--set",
+        f"profile={path}:/channels/axial_position",
+        "--set",
+        f"load_profile={path}:/channels/thrust_rod",
+    )
+    assert status == 0, report["violations"]
+    assert any(row["name"] == "profile" for row in report["steps"])
+    status, report = preview(capsys, "duty_cycle", "--set", f"profile={path}:/channels/thrust_rod")
+    assert status == 2, "a force series is not a position profile"

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 
@@ -22,6 +23,7 @@ from rig.waveforms import (
     at,
     load_profile,
     peak,
+    split_profile_source,
 )
 
 
@@ -99,6 +101,36 @@ def test_bad_profile_is_input_error(tmp_path: Path, text: str, message: str) -> 
     path.write_text(text)
     with pytest.raises(RigInputError, match=message):
         load_profile(path, "v")
+
+
+def write_series(path: Path, dataset: str, values: np.ndarray, units: str) -> None:
+    with h5py.File(path, "w") as log:
+        series = log.create_dataset(dataset, data=values)
+        series.attrs.update({"rate_hz": 100.0, "t0_s": 0.5, "units": units})
+
+
+def test_profile_from_an_hdf5_series_keeps_its_clock(tmp_path: Path) -> None:
+    path = tmp_path / "run.h5"
+    write_series(path, "/channels/axial_position", np.array([0.0, 1.0, 2.0, 1.0]), "in")
+    source, dataset = split_profile_source(f"{path}:/channels/axial_position")
+    assert (source, dataset) == (path, "/channels/axial_position")
+    profile = load_profile(source, dataset, scale=0.0254, units="in")
+    assert profile.times_s[0] == pytest.approx(0.5) and profile.duration_s == pytest.approx(0.03)
+    assert profile.max_rate() == pytest.approx(100 * 0.0254)
+    assert split_profile_source("plain.csv") == (Path("plain.csv"), None)
+
+
+@pytest.mark.parametrize(
+    ("dataset", "units", "message"),
+    [("/channels/nothing", "in", "no one-dimensional dataset"), ("/channels/x", "lbf", "'in'")],
+)
+def test_bad_hdf5_profile_is_input_error(
+    tmp_path: Path, dataset: str, units: str, message: str
+) -> None:
+    path = tmp_path / "run.h5"
+    write_series(path, "/channels/x", np.arange(5.0), "in")
+    with pytest.raises(RigInputError, match=message):
+        load_profile(path, dataset, units=units)
 
 
 def test_pulse_peak_and_rate() -> None:
