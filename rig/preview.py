@@ -133,7 +133,9 @@ def _check_step(step: Step, stand: StandConfig, result: PlanCheck, article: str)
         return None
     flow = None
     if step.hydraulic is not None and step.cylinder is not None:
-        flow = _check_hydraulic(step, step.hydraulic, step.cylinder, stand, add)
+        flow = _check_hydraulic(
+            step, step.hydraulic, step.cylinder, stand, add, result.warnings.append
+        )
         if step.hydraulic.mode == "force" and article == "screw":
             flow = _check_force_flow(step, step.hydraulic, step.cylinder, stand, result.warnings)
     if step.motor is not None:
@@ -156,7 +158,12 @@ def _check_step(step: Step, stand: StandConfig, result: PlanCheck, article: str)
 
 
 def _check_hydraulic(
-    step: Step, command: HydraulicCommand, cylinder_name: str, stand: StandConfig, add: Any
+    step: Step,
+    command: HydraulicCommand,
+    cylinder_name: str,
+    stand: StandConfig,
+    add: Any,
+    warn: Any,
 ) -> float:
     cylinder = stand.cylinders[cylinder_name]
     relief = stand.hydraulics.pump.relief_pressure_pa
@@ -203,15 +210,18 @@ def _check_hydraulic(
         )
     speed = command.waveform.max_rate()
     flow = speed * cylinder.cap_area_m2
-    if flow > pump_flow * (1 + RATING_TOLERANCE) and not step.settings.get("flow_limited_ok"):
-        add(
-            Violation(
-                parameter,
-                f"{convert(speed, 'm/s', 'in/s'):.3g} in/s on the {cylinder_name} cylinder needs"
-                f" {convert(flow, 'm^3/s', 'gal/min'):.3g} gal/min, more than the pump's"
-                f" {convert(pump_flow, 'm^3/s', 'gal/min'):.3g} gal/min",
-            )
+    if flow > pump_flow * (1 + RATING_TOLERANCE):
+        needs = (
+            f"{convert(speed, 'm/s', 'in/s'):.3g} in/s on the {cylinder_name} cylinder needs"
+            f" {convert(flow, 'm^3/s', 'gal/min'):.3g} gal/min, more than the pump's"
+            f" {convert(pump_flow, 'm^3/s', 'gal/min'):.3g} gal/min"
         )
+        if step.settings.get("flow_limited_ok"):
+            warn(
+                Violation(parameter, f"{needs}: the plan means to find where the motion rolls off")
+            )
+        else:
+            add(Violation(parameter, needs))
     return flow
 
 

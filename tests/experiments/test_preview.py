@@ -131,3 +131,14 @@ def test_duty_cycle_plays_profiles_from_a_log_s_series(
     assert any(row["name"] == "profile" for row in report["steps"])
     status, report = preview(capsys, "duty_cycle", "--set", f"profile={path}:/channels/thrust_rod")
     assert status == 2, "a force series is not a position profile"
+
+
+def test_a_step_meant_to_outrun_the_pump_is_warned_about_not_refused(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    status, report = preview(capsys, "passive_damping")
+    assert status == 0
+    warned = [w for w in report["warnings"] if w["parameter"] == "rolloff_frequencies"]
+    assert warned and all("more than the pump's" in w["message"] for w in warned)
+    beyond = {row["name"] for row in report["steps"] if (row["flow_gal_min"] or 0) > 26.0}
+    assert {w["step"] for w in warned} == beyond
