@@ -349,6 +349,8 @@ class Runner:
         self._unscanned_s = 0.0
         #: Scan time read but not yet processed, behind the newest block.
         self._backlog_s = 0.0
+        #: When the running motion step started, moved on by the holds inside it.
+        self._step_start_s = 0.0
         #: A confirmed destructive gate covers the destructive steps that follow it directly.
         self._destructive_confirmed = False
         self._acquiring = False
@@ -628,11 +630,11 @@ class Runner:
                 "valley": math.inf,
                 "rows": [],
             }
-        start = self.time_s
+        self._step_start_s = self.time_s
         duration = step.planned_duration_s
         previous = self._last_values.copy()
         outcome = "completed"
-        while self.time_s - start < duration - 1e-9:
+        while self.time_s - self._step_start_s < duration - 1e-9:
             self._tick(control=True)
             crossing = _crossed(step.end_on, previous, self._last_values, self._column)
             if crossing is not None:
@@ -952,6 +954,9 @@ class Runner:
         """
         self.machine.fire("hold")
         self._hydraulic.frozen = True
+        if self._motor.mode == "velocity":
+            self._motor.target = 0.0  # a held motor stands still; position and torque keep theirs
+        held_from_s = self.time_s
         self._event("warning", "hold", "operator", f"{why}: commands frozen")
         if not scripted_resume and self.options.yes:
             raise _StopRunError("aborted", f"{why}; a scripted run does not resume", False, "hold")
@@ -960,9 +965,23 @@ class Runner:
                 self._interrupts = 0
             self.machine.fire("resume")
             self._hydraulic.frozen = False
+            self._pause_step_clock(self.time_s - held_from_s)
             self._event("info", "resume", "operator", "resumed")
         else:
             raise _StopRunError("aborted", f"aborted by the operator ({why})", False, "abort")
+
+    def _pause_step_clock(self, held_s: float) -> None:
+        """Take a hold out of the running step: its waveforms go on from where they froze.
+
+        The step's own time, its commands' time and its cycle count all skip
+        the `held_s` the run spent held, so a resumed ramp neither jumps to
+        where it would have been nor ends early.
+        """
+        self._step_start_s += held_s
+        self._hydraulic.started_s += held_s
+        self._motor.started_s += held_s
+        if self._cycle_state is not None:
+            self._cycle_state["start"] += held_s
 
     # --- control ------------------------------------------------------------------------------
 
@@ -1008,7 +1027,7 @@ class Runner:
             if self.machine.state is not RunState.SAFING:
                 self._watch_errors(hydraulic.setpoint - feedback, t_s)
         motor = self._motor
-        if motor.command is not None:
+        if motor.command is not None and not hydraulic.frozen:
             elapsed = t_s - motor.started_s
             value = motor.command.waveform.sample(elapsed)
             motor.target = motor.origin_rad + value if motor.mode == "position" else value

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -199,6 +200,47 @@ def test_ctrl_c_once_holds_and_asks_twice_aborts() -> None:
     assert outcome.status == "completed", "the operator resumed"
     assert fake.operator.asked and "Ctrl-C" in fake.operator.asked[0]
     assert any(event.kind == "hold" for event in outcome.events)
+
+
+def test_a_resumed_ramp_goes_on_from_where_the_hold_froze_it() -> None:
+    fake = FakeStand(STAND)
+    fake.operator.answers = [True]
+    plan = Plan(
+        "test",
+        (
+            ramp("up", "large", "force", 0.0, 10_000 * LBF, 2_000 * LBF),
+            hold("top", "large", "force", 10_000 * LBF, 0.5),
+        ),
+    )
+    runner = Runner(fake, STAND, plan, options())
+    original, answer = fake.read_block, fake.operator.confirm
+    calls = {"n": 0}
+    held_long_enough = threading.Event()
+
+    def read_block():  # type: ignore[no-untyped-def]
+        calls["n"] += 1
+        if calls["n"] == 2000:  # 1 s into the 5 s ramp, at about 2 kip
+            runner.interrupt()
+        if calls["n"] == 6000:
+            held_long_enough.set()
+        return original()
+
+    def confirm(prompt: str) -> bool:
+        held_long_enough.wait(timeout=30)
+        return answer(prompt)
+
+    fake.read_block = read_block  # type: ignore[method-assign]
+    fake.operator.confirm = confirm  # type: ignore[method-assign]
+    outcome = runner.execute()
+    assert outcome.status == "completed"
+    hold_s = next(e.t_s for e in outcome.events if e.kind == "hold")
+    resume_s = next(e.t_s for e in outcome.events if e.kind == "resume")
+    up = next(step for step in outcome.steps if step.name == "up")
+    assert up.t_end_s - up.t_start_s == pytest.approx(5.0 + (resume_s - hold_s), abs=0.01)
+    history = np.array([(t, f) for t, f in fake.force_history if t <= up.t_end_s])
+    window = 100  # 50 ms of 2 kHz scans
+    rates_lbf_s = np.diff(history[::window, 1]) / np.diff(history[::window, 0]) / LBF
+    assert rates_lbf_s.max() < 1.5 * 2_000, "no jump to where the ramp would have been"
 
 
 def test_drive_fault_trips() -> None:
