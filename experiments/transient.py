@@ -193,8 +193,11 @@ def _load_step(
 
 
 def _transient(peak_n: float, params: ParameterSet) -> Sequence:
+    """The ringing for five decay times, ended at its next zero so the hold after it is joined."""
+    half_period_s = 0.5 / params["frequency"]
+    duration_s = math.ceil(5 * params["decay_time"] / half_period_s - 1e-9) * half_period_s
     ringing = DecayingOscillation.with_peak(
-        peak_n, params["frequency"], params["decay_time"], 5 * params["decay_time"]
+        peak_n, params["frequency"], params["decay_time"], duration_s
     )
     return Sequence((ringing, Hold(0.0, params["settle_time"])))
 

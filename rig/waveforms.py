@@ -75,6 +75,13 @@ class Hold:
     level: float
     duration_s: float
 
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.level) and self.duration_s >= 0):
+            raise RigInputError(
+                f"a hold needs a finite level and a duration of 0 s or more, got"
+                f" {self.level:g} for {self.duration_s:g} s"
+            )
+
     def value(self, t_s: np.ndarray) -> np.ndarray:
         return np.full(np.shape(t_s), self.level, dtype=float)
 
@@ -97,13 +104,13 @@ class Ramp:
     duration_s: float
 
     def __post_init__(self) -> None:
-        if self.duration_s <= 0:
+        if not self.duration_s > 0:
             raise RigInputError(f"a ramp needs a positive duration, got {self.duration_s:g} s")
 
     @classmethod
     def at_rate(cls, start: float, end: float, rate_per_s: float) -> Ramp:
         """A ramp between two levels at a given rate."""
-        if rate_per_s <= 0:
+        if not rate_per_s > 0:
             raise RigInputError(f"a ramp rate must be positive, got {rate_per_s:g}")
         return cls(start, end, max(abs(end - start) / rate_per_s, 1e-6))
 
@@ -137,7 +144,7 @@ class Sine:
     taper_cycles: float = 0.0
 
     def __post_init__(self) -> None:
-        if self.frequency_hz <= 0 or self.cycles <= 0:
+        if not (self.frequency_hz > 0 and self.cycles > 0):
             raise RigInputError("a sine needs a positive frequency and cycle count")
         if not 0 <= 2 * self.taper_cycles <= self.cycles:
             raise RigInputError("a sine's tapers must fit within its cycles")
@@ -193,7 +200,7 @@ class SineSweep:
     logarithmic: bool = True
 
     def __post_init__(self) -> None:
-        if min(self.start_hz, self.end_hz, self.duration_s) <= 0:
+        if not all(x > 0 for x in (self.start_hz, self.end_hz, self.duration_s)):
             raise RigInputError("a sweep needs positive frequencies and duration")
 
     def _phase(self, t: np.ndarray) -> np.ndarray:
@@ -231,7 +238,7 @@ class DecayingOscillation:
     offset: float = 0.0
 
     def __post_init__(self) -> None:
-        if min(self.frequency_hz, self.decay_time_s, self.duration_s) <= 0:
+        if not all(x > 0 for x in (self.frequency_hz, self.decay_time_s, self.duration_s)):
             raise RigInputError(
                 "a decaying oscillation needs positive frequency, decay and duration"
             )
@@ -258,16 +265,25 @@ class DecayingOscillation:
         )
 
     def extremes(self) -> tuple[float, float]:
-        return _dense_extremes(self, self.frequency_hz)
+        """In closed form: the turning points t_k = (atan(omega / alpha) + k pi) / omega.
+
+        The envelope only falls, so the first two turning points inside the
+        duration (one of each sign) and the two ends hold both extremes.
+        """
+        omega = 2 * math.pi * self.frequency_hz
+        first = math.atan(omega * self.decay_time_s) / omega
+        candidates = [0.0, self.duration_s]
+        candidates += [t for t in (first, first + math.pi / omega) if t < self.duration_s]
+        values = [self.sample(t) for t in candidates]
+        return (min(values), max(values))
 
     def max_rate(self) -> float:
-        omega = 2 * math.pi * self.frequency_hz
-        alpha = 1 / self.decay_time_s
-        count = max(2, int(self.duration_s * self.frequency_hz * _DENSE_SAMPLES_PER_PERIOD))
-        t = np.linspace(0.0, self.duration_s, count)
-        envelope = abs(self.amplitude) * np.exp(-alpha * t)
-        rate = envelope * np.abs(omega * np.cos(omega * t) - alpha * np.sin(omega * t))
-        return float(rate.max())
+        """|A| omega, the slope at t = 0.
+
+        The slope's envelope |A| sqrt(omega^2 + alpha^2) e^(-alpha t) has
+        fallen below |A| omega by the slope's first turning point.
+        """
+        return abs(self.amplitude) * 2 * math.pi * self.frequency_hz
 
 
 @dataclass(frozen=True)
@@ -279,7 +295,7 @@ class Pulse:
     tail_s: float = 0.0
 
     def __post_init__(self) -> None:
-        if self.width_s <= 0 or self.tail_s < 0:
+        if not (self.width_s > 0 and self.tail_s >= 0):
             raise RigInputError("a pulse needs a positive width and a non-negative tail")
 
     @property
@@ -319,7 +335,7 @@ class Trapezoid:
     cycles: int
 
     def __post_init__(self) -> None:
-        if self.period_s <= 0 or self.cycles <= 0:
+        if not (self.period_s > 0 and self.cycles > 0):
             raise RigInputError("a trapezoid needs a positive period and cycle count")
         if not 0 < self.rise_s <= self.period_s / 2:
             raise RigInputError(
@@ -431,6 +447,13 @@ class Window:
     start_s: float
     duration_s: float
 
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.start_s) and self.duration_s > 0):
+            raise RigInputError(
+                f"a window needs a finite start and a positive duration, got"
+                f" {self.start_s:g} s for {self.duration_s:g} s"
+            )
+
     def value(self, t_s: np.ndarray) -> np.ndarray:
         return self.source.value(_clip_time(t_s, self.duration_s) + self.start_s)
 
@@ -438,8 +461,19 @@ class Window:
         return self.source.sample(_clip(t_s, self.duration_s) + self.start_s)
 
     def extremes(self) -> tuple[float, float]:
-        count = max(2, int(self.duration_s * 2000))
-        values = self.value(np.linspace(0.0, self.duration_s, count))
+        """The source's own extremes when the window holds all of it; else sampled.
+
+        The samples are a 2 kHz grid plus every point of a profile inside
+        the window, so a recorded spike between grid points is not missed.
+        """
+        if self.start_s <= 0 and self.start_s + self.duration_s >= self.source.duration_s:
+            return self.source.extremes()
+        t_s = np.linspace(0.0, self.duration_s, max(2, int(self.duration_s * 2000)))
+        points = getattr(self.source, "times_s", None)
+        if points is not None:
+            inside = np.asarray(points, float) - float(points[0]) - self.start_s
+            t_s = np.union1d(t_s, inside[(inside >= 0) & (inside <= self.duration_s)])
+        values = self.value(t_s)
         return (float(values.min()), float(values.max()))
 
     def max_rate(self) -> float:

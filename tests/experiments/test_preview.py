@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from rig.cli import main
+from rig.planning import RunRequest, prepare
 
 EXPERIMENTS = [
     "transient",
@@ -142,3 +143,16 @@ def test_a_step_meant_to_outrun_the_pump_is_warned_about_not_refused(
     assert warned and all("more than the pump's" in w["message"] for w in warned)
     beyond = {row["name"] for row in report["steps"] if (row["flow_gal_min"] or 0) > 26.0}
     assert {w["step"] for w in warned} == beyond
+
+
+def test_the_transient_ringing_ends_at_rest_so_its_hold_joins_without_a_step() -> None:
+    overrides = ("frequency=5 Hz", "decay_time=0.25 s")  # 5 decay times are not a zero crossing
+    prepared = prepare(RunRequest("transient", overrides=overrides))
+    transients = [s for s in prepared.plan.steps if "transient" in s.name and s.hydraulic]
+    assert transients
+    for step in transients:
+        assert step.hydraulic is not None
+        waveform = step.hydraulic.waveform
+        t_s = np.arange(0.0, waveform.duration_s, 1e-4)
+        steps = np.abs(np.diff(waveform.value(t_s)))
+        assert steps.max() <= 1.01 * waveform.max_rate() * 1e-4, step.name

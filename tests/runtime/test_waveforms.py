@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import h5py
@@ -13,6 +14,7 @@ from rig.errors import RigInputError
 from rig.waveforms import (
     DecayingOscillation,
     Hold,
+    Profile,
     Pulse,
     Ramp,
     Sequence,
@@ -177,3 +179,46 @@ def test_tapered_sine_starts_and_ends_at_rest() -> None:
     assert abs(velocity[-1]) < 0.01 * sine.max_rate()
     assert peak(sine) == pytest.approx(1.0)
     assert sine.max_rate() == pytest.approx(np.max(np.abs(velocity)), rel=1e-3)
+
+
+@pytest.mark.parametrize(
+    ("frequency_hz", "decay_time_s", "duration_s"),
+    [(6.0, 0.15, 0.75), (0.1, 0.01, 0.05), (0.5, 0.01, 0.05), (40.0, 2.0, 0.013)],
+)
+def test_decaying_oscillation_peak_is_exact_whatever_its_time_scales(
+    frequency_hz: float, decay_time_s: float, duration_s: float
+) -> None:
+    ringing = DecayingOscillation.with_peak(80_000.0, frequency_hz, decay_time_s, duration_s)
+    fine = ringing.value(np.linspace(0.0, duration_s, 2_000_001))
+    low, high = ringing.extremes()
+    assert (low, high) == pytest.approx((fine.min(), fine.max()), rel=1e-6, abs=1e-6)
+    assert max(abs(low), abs(high)) == pytest.approx(80_000.0, rel=1e-9)
+    slope = np.abs(np.gradient(fine, duration_s / 2_000_000))
+    assert ringing.max_rate() == pytest.approx(slope.max(), rel=1e-3)
+
+
+def test_a_window_of_a_recorded_profile_sees_a_spike_between_its_grid_points() -> None:
+    times = np.arange(0.0, 2.0, 1 / 5000)
+    values = np.full(times.size, 10_000.0)
+    values[5001] = 90_000.0  # one sample, at 1.0002 s
+    window = Window(Profile(times, values), 0.5, 1.0)
+    assert window.extremes() == (10_000.0, 90_000.0)
+
+
+@pytest.mark.parametrize(
+    "build",
+    [
+        lambda: Ramp(0.0, 1.0, math.nan),
+        lambda: Ramp.at_rate(0.0, 1.0, math.nan),
+        lambda: Sine(0.0, 1.0, math.nan, 3),
+        lambda: SineSweep(0.0, 1.0, 1.0, math.nan, 2.0),
+        lambda: DecayingOscillation(1.0, 5.0, math.nan, 1.0),
+        lambda: Pulse(1.0, math.nan),
+        lambda: Hold(math.inf, 1.0),
+        lambda: Hold(0.0, -1.0),
+        lambda: Window(Hold(0.0, 1.0), 0.0, -0.5),
+    ],
+)
+def test_a_waveform_with_a_nan_or_negative_time_is_refused(build: Callable[[], object]) -> None:
+    with pytest.raises(RigInputError):
+        build()
