@@ -7,6 +7,8 @@ rejects text whose dimension is wrong, so nothing downstream ever guesses.
 
 from __future__ import annotations
 
+import math
+import re
 from functools import cache
 
 import pint
@@ -24,16 +26,29 @@ def registry() -> pint.UnitRegistry:
     return ureg
 
 
+#: One number, then a unit expression in which digits appear only as exponents.
+_NUMBER = re.compile(r"\s*[-+]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|nan|inf(?:inity)?)", re.I)
+_EXPONENT = re.compile(r"(?:\^|\*\*)\s*\(?[-+]?\d+(?:\.\d+)?\)?")
+
+
 def parse_quantity(text: str, unit: str) -> float:
     """Convert quantity text such as "2500 psi" to a float in `unit`.
 
-    Raises QuantityError naming the expected dimension when the text is not a
-    quantity, has no unit while one is required, or has the wrong dimension.
+    Raises QuantityError naming the expected dimension when the text is not
+    one number and a unit ("2 s 3" is not six seconds), has no unit while
+    one is required, has the wrong dimension, or is not finite.
     """
     ureg = registry()
     target = ureg.Unit(unit)
+    cleaned = text.replace("±", "").strip()
+    number = _NUMBER.match(cleaned)
+    unit_text = cleaned[number.end() :] if number else cleaned
+    if number is not None and not math.isfinite(float(number.group())):
+        raise QuantityError(f"{text!r} is not a finite quantity (expected {describe(unit)})")
+    if number is None or re.search(r"[\d=,;]", _EXPONENT.sub("", unit_text)):
+        raise QuantityError(f"{text!r} is not one number and a unit (expected {describe(unit)})")
     try:
-        quantity: pint.Quantity = ureg.Quantity(text.replace("±", "").strip())
+        quantity: pint.Quantity = ureg.Quantity(cleaned)
     except (pint.errors.UndefinedUnitError, pint.errors.DefinitionSyntaxError) as exc:
         raise QuantityError(f"unknown unit in {text!r} (expected {describe(unit)})") from exc
     except Exception as exc:  # pint's parser raises several unrelated types on garbage
@@ -43,11 +58,14 @@ def parse_quantity(text: str, unit: str) -> float:
     if quantity.dimensionless and not target.dimensionless:
         raise QuantityError(f"{text!r} has no unit (expected {describe(unit)})")
     try:
-        return float(quantity.to(target).magnitude)
+        value = float(quantity.to(target).magnitude)
     except pint.errors.DimensionalityError as exc:
         raise QuantityError(
             f"{text!r} is {dimension_name(str(quantity.units))}, expected {describe(unit)}"
         ) from exc
+    if not math.isfinite(value):
+        raise QuantityError(f"{text!r} is not a finite quantity (expected {describe(unit)})")
+    return value
 
 
 def convert(value: float, from_unit: str, to_unit: str) -> float:

@@ -7,13 +7,14 @@ rerun, which every other `rig` command would otherwise pay for at start-up.
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
+import math
 from typing import Any
 
 from rich.table import Table
 
 from rig.cli.common import console, print_json
 from rig.errors import RigInputError
+from rig.review.output import output_path
 from rig.units import QuantityError, parse_quantity
 
 
@@ -75,13 +76,15 @@ def _time_s(option: str, text: str | None) -> float | None:
     if text is None:
         return None
     try:
-        return float(text)
+        seconds = float(text)
     except ValueError:
-        pass
-    try:
-        return parse_quantity(text, "s")
-    except QuantityError as exc:
-        raise RigInputError(f"{option} {text!r}: {exc}") from exc
+        try:
+            seconds = parse_quantity(text, "s")
+        except QuantityError as exc:
+            raise RigInputError(f"{option} {text!r}: {exc}") from exc
+    if not (math.isfinite(seconds) and seconds >= 0):
+        raise RigInputError(f"{option} {text!r}: expected a run time of 0 s or more")
+    return seconds
 
 
 def _list(args: argparse.Namespace) -> int:
@@ -204,7 +207,7 @@ def _plot(args: argparse.Namespace) -> int:
 
     drawn = plot_log(
         args.log,
-        _output(args.output, ".png"),
+        output_path(args.output, ".png", args.log),
         channels=_channels(args.channels),
         t_from_s=_time_s("--from", args.t_from),
         t_to_s=_time_s("--to", args.t_to),
@@ -221,7 +224,7 @@ def _replay(args: argparse.Namespace) -> int:
 
     if args.output is None and not args.view:
         raise RigInputError("review replay needs -o OUT.rrd or --view")
-    out = None if args.output is None else _output(args.output, ".rrd")
+    out = None if args.output is None else output_path(args.output, ".rrd", args.log)
     replayed = replay_log(args.log, out, view=args.view)
     if args.json:
         print_json(replayed)
@@ -235,7 +238,7 @@ def _export(args: argparse.Namespace) -> int:
 
     exported = export_csv(
         args.log,
-        _output(args.output, ".csv"),
+        output_path(args.output, ".csv", args.log),
         channels=_channels(args.channels),
         t_from_s=_time_s("--from", args.t_from),
         t_to_s=_time_s("--to", args.t_to),
@@ -245,13 +248,3 @@ def _export(args: argparse.Namespace) -> int:
     else:
         console.print(f"wrote {exported['rows']} rows to {exported['path']}")
     return 0
-
-
-def _output(text: str, suffix: str) -> Path:
-    """An output path whose folder exists; the log itself is never an output."""
-    path = Path(text)
-    if path.suffix.lower() in (".h5", ".hdf5"):
-        raise RigInputError(f"refusing to write {path}: review never writes HDF5 (want {suffix})")
-    if not path.parent.is_dir():
-        raise RigInputError(f"{path.parent}: no such directory for the output {path.name}")
-    return path

@@ -9,7 +9,8 @@ from typing import Any
 import numpy as np
 
 from rig.errors import RigInputError
-from rig.review.logfile import RunLog, SeriesInfo, open_log, reading
+from rig.review.logfile import RunLog, SeriesInfo, open_log, reading, run_window
+from rig.review.output import replacing
 
 #: Rows formatted and written at a time, to keep memory flat on long exports.
 _ROWS_PER_PIECE = 100_000
@@ -28,16 +29,15 @@ def export_csv(
     series repeat their latest sample (sample-and-hold). Default: every
     `/channels` series.
     """
-    with open_log(path) as log, reading(path):
+    with open_log(path) as log, replacing(Path(out)) as temporary, reading(path):
         chosen = _choose(log, channels)
         base = max(chosen, key=lambda info: info.rate_hz)
-        start_s = base.t0_s if t_from_s is None else t_from_s
-        end_s = base.t0_s + base.duration_s if t_to_s is None else t_to_s
-        if end_s < start_s:
-            raise RigInputError(f"--to {end_s} s is before --from {start_s} s")
+        start_s, end_s = run_window(
+            base.t0_s, base.t0_s + base.duration_s, t_from_s, t_to_s, log.path
+        )
         first, last = base.index_at(start_s), base.index_at(end_s)
         header = ["t_s"] + [f"{info.path} [{info.units}]" for info in chosen]
-        with open(out, "w", encoding="utf-8", newline="") as stream:
+        with open(temporary, "w", encoding="utf-8", newline="") as stream:
             stream.write(",".join(header) + "\n")
             for piece_start in range(first, last, _ROWS_PER_PIECE):
                 piece_stop = min(last, piece_start + _ROWS_PER_PIECE)

@@ -65,6 +65,32 @@ def reading(path: str | Path) -> Iterator[None]:
         ) from exc
 
 
+def run_window(
+    first_s: float, last_s: float, t_from_s: float | None, t_to_s: float | None, log: Path
+) -> tuple[float, float]:
+    """The `--from`/`--to` window within a log's samples `first_s`..`last_s`; refused if empty.
+
+    A window reaching past either end is cut to the samples; one that holds
+    none of them is an input error, not an empty output.
+    """
+    if t_from_s is not None and t_to_s is not None and t_to_s <= t_from_s:
+        raise RigInputError(
+            f"empty time window: --to {t_to_s:g} s is not after --from {t_from_s:g} s"
+        )
+    if last_s <= first_s:
+        raise RigInputError(f"{log}: the log holds no samples to show")
+    start_s = first_s if t_from_s is None else max(t_from_s, first_s)
+    end_s = last_s if t_to_s is None else min(t_to_s, last_s)
+    if end_s <= start_s:
+        asked = f"--from {t_from_s if t_from_s is not None else first_s:g} s" + (
+            f" --to {t_to_s:g} s" if t_to_s is not None else ""
+        )
+        raise RigInputError(
+            f"{asked}: no samples in that window (the log runs {first_s:g} s to {last_s:g} s)"
+        )
+    return start_s, end_s
+
+
 class RunLog:
     """A rig log opened read-only. Use `open_log`; close it (or use `with`) when done."""
 

@@ -14,7 +14,8 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from rig.errors import RigInputError
-from rig.review.logfile import RunLog, SeriesInfo, open_log, reading
+from rig.review.logfile import RunLog, SeriesInfo, open_log, reading, run_window
+from rig.review.output import replacing
 from rig.review.stats import envelope, range_stats
 
 #: Columns of the envelope drawn per trace: about one per pixel of the figure width.
@@ -30,11 +31,14 @@ def plot_log(
     t_to_s: float | None = None,
 ) -> dict[str, Any]:
     """Draw the log to `out` (PNG, or any format matplotlib writes); return what was drawn."""
-    with open_log(path) as log, reading(path):
-        start_s = 0.0 if t_from_s is None else t_from_s
-        end_s = log.duration_s if t_to_s is None else t_to_s
-        if end_s <= start_s:
-            raise RigInputError(f"empty time window: --from {start_s} s, --to {end_s} s")
+    out = Path(out)
+    formats = Figure().canvas.get_supported_filetypes()
+    if out.suffix.lstrip(".").lower() not in formats:
+        raise RigInputError(
+            f"-o {out}: a plot is written as one of {', '.join('.' + f for f in sorted(formats))}"
+        )
+    with open_log(path) as log, replacing(out) as temporary, reading(path):
+        start_s, end_s = run_window(0.0, log.duration_s, t_from_s, t_to_s, log.path)
         panels = _panels(log, channels)
         if not panels:
             raise RigInputError(f"{log.path} has no series to plot")
@@ -63,7 +67,7 @@ def plot_log(
         axes[-1].set_xlim(start_s, end_s)
         axes[-1].set_xlabel("run time [s]")
         figure.suptitle(f"{log.run_id}: {log.experiment} ({log.display_status})")
-        figure.savefig(out, dpi=100)
+        figure.savefig(temporary, dpi=100)
         return {
             "path": str(out),
             "panels": [

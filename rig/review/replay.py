@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections import defaultdict
+from contextlib import nullcontext
 from pathlib import Path
 from typing import Any
 
@@ -12,6 +13,7 @@ from rig.errors import RigInputError
 from rig.live import LiveView
 from rig.record.spec import ChannelSpec, ClockedGroup
 from rig.review.logfile import RunLog, SeriesInfo, open_log, reading
+from rig.review.output import replacing
 
 #: Samples per series read from the log at a time.
 _PIECE_SAMPLES = 1 << 18
@@ -23,7 +25,8 @@ def replay_log(
     """Send every series, step and event of the log to an .rrd file and/or a spawned viewer."""
     if out_rrd is None and not view:
         raise RigInputError("review replay needs -o OUT.rrd or --view")
-    with open_log(path) as log, reading(path):
+    output = replacing(Path(out_rrd)) if out_rrd is not None else nullcontext(None)
+    with open_log(path) as log, output as temporary, reading(path):
         clocks = _clocks(log)
         groups = [
             ClockedGroup(
@@ -36,7 +39,7 @@ def replay_log(
             for name, members in clocks.items()
         ]
         live = LiveView(
-            out_rrd, log.run_id, groups, panels=log.panels(), view=view, block_when_full=True
+            temporary, log.run_id, groups, panels=log.panels(), view=view, block_when_full=True
         )
         for step in log.steps():
             live.step_started(step["index"], step["name"], step["kind"], step["t_start_s"])

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -127,6 +128,15 @@ def test_export_writes_units_in_the_header(runs_dir: Path, tmp_path: Path) -> No
         (["export", "{good}", "--format", "csv", "--from", "ten", "-o", "{tmp}/x.csv"], "--from"),
         (["export", "{good}", "--format", "csv", "-o", "{good}"], "never writes HDF5"),
         (["replay", "{good}"], "-o OUT.rrd or --view"),
+        (
+            ["export", "{good}", "--format", "csv", "--from", "100", "-o", "{tmp}/x.csv"],
+            "no samples in that window",
+        ),
+        (["plot", "{good}", "--from", "nan", "-o", "{tmp}/x.png"], "0 s or more"),
+        (["plot", "{good}", "-o", "{tmp}/x.csv"], "a plot is written as one of"),
+        (["export", "{good}", "--format", "csv", "-o", "{tmp}"], "is a folder"),
+        (["export", "{good}", "--format", "csv", "-o", ""], "expected a file name"),
+        (["export", "{good}", "--format", "csv", "-o", "/dev/null"], "not a regular file"),
         (["plot", "{good}", "--channels", "motor_current", "-o", "{tmp}/x.png"], "ambiguous"),
     ],
 )
@@ -221,3 +231,42 @@ def test_nan_samples_are_counted_and_left_out_of_the_statistics(tmp_path: Path) 
         "mean": None,
         "rms": None,
     }
+
+
+@pytest.mark.parametrize("command", ["export", "plot", "replay"])
+@pytest.mark.parametrize("link", ["symlink", "hardlink"])
+def test_an_output_that_is_a_link_to_the_log_is_refused_and_the_log_kept(
+    runs_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture, command: str, link: str
+) -> None:
+    log = tmp_path / "victim.h5"
+    log.write_bytes((runs_dir / "good.h5").read_bytes())
+    before = _digest(log)
+    suffix = {"export": ".csv", "plot": ".png", "replay": ".rrd"}[command]
+    out = tmp_path / f"link{suffix}"
+    if link == "symlink":
+        out.symlink_to(log)
+    else:
+        os.link(log, out)
+    argv = ["review", command, str(log), "-o", str(out), "--json"]
+    if command == "export":
+        argv[3:3] = ["--format", "csv"]
+    status, reply = _run_cli(argv, capsys)
+    assert status == 2 and "is the log" in json.loads(reply)["error"]
+    assert _digest(log) == before
+
+
+def test_a_failed_export_leaves_no_partial_file_and_keeps_the_old_one(
+    runs_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    out = tmp_path / "keep.csv"
+    out.write_text("the previous export\n")
+
+    def disk_full(*args: object, **kwargs: object) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr("rig.review.export.np.savetxt", disk_full)
+    argv = ["review", "export", str(runs_dir / "good.h5"), "--format", "csv", "-o", str(out)]
+    status, _ = _run_cli([*argv, "--json"], capsys)
+    assert status == 2
+    assert out.read_text() == "the previous export\n"
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["keep.csv"]
