@@ -22,8 +22,10 @@ from pydantic import (
     BeforeValidator,
     ConfigDict,
     Field,
+    StrictBool,
     ValidationError,
     field_validator,
+    model_validator,
 )
 
 from rig.errors import RigInputError
@@ -95,10 +97,12 @@ def _check_non_negative(value: float) -> float:
     return value
 
 
-def _check_fraction(value: float) -> float:
+def _check_fraction(value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"expected a plain number in (0, 1], such as 0.85, got {value!r}")
     if not 0 < value <= 1:
         raise ValueError(f"must lie in (0, 1], got {value:g}")
-    return value
+    return float(value)
 
 
 def _positive_number(value: Any) -> float:
@@ -164,7 +168,7 @@ class StandInfo(_Model):
 
     name: str
     description: str = ""
-    allow_destructive: bool = False
+    allow_destructive: StrictBool = False
 
 
 class Frame(_Model):
@@ -202,7 +206,7 @@ class Lines(_Model):
 class Accumulator(_Model):
     """Gas-charged accumulator on the supply line."""
 
-    fitted: bool
+    fitted: StrictBool
     gas_volume_m3: Volume = Field(alias="gas_volume")
     precharge_pa: Pressure = Field(alias="precharge")
     polytropic_index: Ratio
@@ -582,8 +586,15 @@ class LinearCalibration(_Model):
     """
 
     kind: Literal["linear"]
-    scale_v_per_unit: float = Field(alias="scale")
+    scale_v_per_unit: float = Field(alias="scale", allow_inf_nan=False)
     offset_v: VoltageAny = Field(alias="offset")
+
+    @field_validator("scale_v_per_unit")
+    @classmethod
+    def _not_zero(cls, value: float) -> float:
+        if value == 0:
+            raise ValueError("must not be zero: the channel could not be read back in its units")
+        return value
 
 
 Calibration = Annotated[BridgeCalibration | LinearCalibration, Field(discriminator="kind")]
@@ -603,7 +614,7 @@ class AnalogChannel(_Model):
     sensor: str
     units: str
     range: float = Field(gt=0)
-    unipolar: bool = False
+    unipolar: StrictBool = False
     conditioner: str | None = None
     conditioner_channel: int | None = Field(default=None, ge=0)
     ssh_gain: int = 1
@@ -725,6 +736,12 @@ class LimitDetector(_Model):
     low: float | None = None
     high: float | None = None
     action: Literal["indicate", "hold", "stop", "interlock"]
+
+    @model_validator(mode="after")
+    def _low_below_high(self) -> LimitDetector:
+        if self.low is not None and self.high is not None and self.low >= self.high:
+            raise ValueError(f"low ({self.low:g}) must be below high ({self.high:g})")
+        return self
 
 
 class ErrorDetector(_Model):

@@ -90,13 +90,13 @@ def run(
     prepared = prepare(request)
     refuse_if_unsafe(prepared, request)
     stand, plan = prepared.stand, prepared.plan
+    if not str(request.out_dir).strip():
+        raise RigInputError("--out: expected a folder for the logs, got nothing")
     out_dir = Path(request.out_dir)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise RigInputError(f"--out {out_dir}: cannot create the folder ({exc})") from None
-    run_id = new_run_id(prepared.experiment.name, out_dir)
-    log_path, rrd_path = out_dir / f"{run_id}.h5", out_dir / f"{run_id}.rrd"
     wall_start = time.perf_counter()
     io = build_stand(
         stand, request.backend, seed=request.seed, faults=prepared.faults, realtime=request.realtime
@@ -122,19 +122,26 @@ def run(
         achieved_hz = runner.configure_acquisition()
         groups = _groups(runner, stand, achieved_hz, monitor)
         panels = [Panel(title, list(series)) for title, series in prepared.experiment.panels()]
-        info = RunInfo(
-            run_id=run_id,
-            experiment=prepared.experiment.name,
-            backend=request.backend,
-            seed=request.seed,
-            software_version=__version__,
-            stand=stand.stand.name,
-            operator=os.environ.get("USER", ""),
-            stand_toml=stand.text,
-            params_toml=prepared.params.to_toml(),
-            panels=panels,
-        )
-        recorder = RunRecorder(log_path, info, groups)
+        while True:
+            run_id = new_run_id(prepared.experiment.name, out_dir)
+            log_path, rrd_path = out_dir / f"{run_id}.h5", out_dir / f"{run_id}.rrd"
+            info = RunInfo(
+                run_id=run_id,
+                experiment=prepared.experiment.name,
+                backend=request.backend,
+                seed=request.seed,
+                software_version=__version__,
+                stand=stand.stand.name,
+                operator=os.environ.get("USER", ""),
+                stand_toml=stand.text,
+                params_toml=prepared.params.to_toml(),
+                panels=panels,
+            )
+            try:
+                recorder = RunRecorder(log_path, info, groups)
+                break
+            except FileExistsError:
+                continue  # another run took the name between the check and the create
         live = _live_view(rrd_path, run_id, groups, panels, request.view)
         runner.sinks.extend([recorder, live])
         runner.cycle_sink = recorder

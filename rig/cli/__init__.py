@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from rig import __version__
 from rig.cli import config_cmd, health_cmd, preview_cmd, review_cmd, run_cmd, sim_cmd
@@ -21,9 +22,16 @@ EXIT_TRIPPED = 1
 EXIT_BAD_INPUT = 2
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose refusals are one line naming the problem, then exit 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser with every subcommand of the contract."""
-    parser = argparse.ArgumentParser(
+    parser = _OneLineParser(
         prog="rig",
         description="Run, rehearse and review experiments on an actuator test stand.",
     )

@@ -10,6 +10,17 @@ from rig.cli.preview_cmd import add_plan_arguments
 DEFAULT_STAND = "configs/stand.toml"
 
 
+def seed(text: str) -> int:
+    """A `--seed`: a whole number the noise generators and the log's header both hold."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not 0 <= value < 2**32:
+        raise argparse.ArgumentTypeError(f"expected 0 to {2**32 - 1}, got {value}")
+    return value
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add `run` and `demo`."""
     run_parser = subparsers.add_parser(
@@ -19,7 +30,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run_parser.add_argument("--backend", choices=("sim", "hardware"), default="sim")
     run_parser.add_argument("--config", default=DEFAULT_STAND, metavar="STAND.toml")
     run_parser.add_argument("--out", default="runs", metavar="DIR", help="where logs go (./runs)")
-    run_parser.add_argument("--seed", type=int, default=0, help="seed of every simulated noise")
+    run_parser.add_argument(
+        "--seed", type=seed, default=0, help="seed of every simulated noise (0 to 2^32 - 1)"
+    )
     run_parser.add_argument(
         "--fault", action="append", default=[], metavar="KIND@T[:ARGS]", help="inject a fault"
     )

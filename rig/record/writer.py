@@ -149,7 +149,8 @@ class LogWriter:
         if len(set(names)) != len(names):
             raise ValueError(f"clocked group names repeat: {names}")
         self.path = Path(path)
-        self._file = h5py.File(self.path, "w", libver=layout.LIBVER_BOUNDS)
+        # "w-": never over an existing file, so two runs cannot take one name
+        self._file = h5py.File(self.path, "w-", libver=layout.LIBVER_BOUNDS)
         _write_metadata_only_at_flush(self._file)
         self._write_header(info, groups)
         self._groups = {group.name: _GroupDatasets(self._file, group) for group in groups}

@@ -74,6 +74,16 @@ CASES: list[tuple[str, Mutation, str]] = [
     ("limit-unknown-channel", _set("safety.limits.rod_force.channel", "nope"), "rod_force.channel"),
     ("limit-wrong-dim", _set("safety.limits.rod_force.high", "105 psi"), "rod_force.high"),
     ("efficiency-above-one", _set("screw.efficiency_driving", 1.2), "screw.efficiency_driving"),
+    ("efficiency-as-text", _set("screw.efficiency_driving", "0.85"), "plain number in (0, 1]"),
+    ("bool-as-text", _set("stand.allow_destructive", "yes"), "stand.allow_destructive"),
+    ("limit-reversed", _set("safety.limits.rod_force.low", "110 kip"), "must be below high"),
+    (
+        "linear-scale-zero",
+        _set("channels.axial_position.calibration.scale", "0 V/in"),
+        "must not be zero",
+    ),
+    ("quantity-with-a-stray-number", _set("screw.lead", "0.2 in 3"), "one number and a unit"),
+    ("quantity-nan", _set("frame.transient_rating", "nan lbf"), "finite"),
     ("rod-not-smaller-than-bore", _set("cylinders.small.rod", "3 in"), "cylinders.small.rod"),
     ("gain-wrong-dim", _set("control.large.force.kp", "4e-5 mA/in"), "control.large.force.kp"),
     (

@@ -45,3 +45,33 @@ def test_a_fault_after_the_run_ended_is_reported_as_never_fired(
     (unfired,) = [event for event in report["events"] if event["kind"] == "fault-not-fired"]
     assert unfired["severity"] == "warning"
     assert "estop@1000 never fired" in unfired["message"]
+
+
+def test_a_run_never_writes_over_a_log_another_run_just_created(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    taken = tmp_path / "taken-load_tracking.h5"
+    taken.write_bytes(b"another run's log")
+    names = iter(["taken-load_tracking", "fresh-load_tracking"])
+    monkeypatch.setattr("rig.session.new_run_id", lambda experiment, out_dir: next(names))
+    arguments = ["run", "load_tracking", "--set", "cycles=2", "--yes", "--json"]
+    assert main([*arguments, "--out", str(tmp_path)]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert Path(report["log"]).name == "fresh-load_tracking.h5"
+    assert taken.read_bytes() == b"another run's log"
+
+
+def test_an_empty_out_folder_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["run", "load_tracking", "--yes", "--out", ""]) == 2
+    assert "--out" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("seed", ["-1", "4294967296", "2e3"])
+def test_a_seed_outside_what_the_log_can_hold_exits_2_with_one_line(
+    seed: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as stopped:
+        main(["run", "load_tracking", "--yes", "--seed", seed])
+    assert stopped.value.code == 2
+    message = capsys.readouterr().err.strip()
+    assert len(message.splitlines()) == 1 and "--seed" in message
