@@ -19,6 +19,7 @@ import numpy as np
 
 from rig.errors import RigInputError
 from rig.health.types import FloatArray
+from rig.record import layout
 from rig.units import conversion_factor, is_unit
 
 CSV_HEADER = ("t_s", "current_A", "speed_rad_s", "voltage_V", "load_torque_Nm")
@@ -149,11 +150,12 @@ def read_rig_log(path: str | Path) -> MotorRecord:
         raise RigInputError(f"{path}: cannot open as an HDF5 rig log ({exc})") from exc
     with log:
         file_format = _text(log.attrs.get("format", ""))
-        if file_format != "rig-log":
+        if file_format != layout.FORMAT_NAME:
             raise RigInputError(
                 f"{path}: not a rig log (root attribute format is {file_format!r}, "
                 "expected 'rig-log')"
             )
+        layout.readable_format_version(path, log.attrs.get("format_version", 0))
         missing = [name for name in LOG_SIGNALS if name not in log]
         if missing:
             raise RigInputError(
@@ -166,7 +168,12 @@ def read_rig_log(path: str | Path) -> MotorRecord:
             dataset = log[name]
             if not isinstance(dataset, h5py.Dataset) or dataset.ndim != 1:
                 raise RigInputError(f"{path}: {name} must be a 1-D dataset")
-            signals[field_name] = _in_unit(path, name, dataset, unit)
+            try:
+                signals[field_name] = _in_unit(path, name, dataset, unit)
+            except (OSError, TypeError, ValueError) as exc:
+                raise RigInputError(
+                    f"{path}: cannot read {name} ({exc}); expected an intact rig log"
+                ) from exc
             clocks[name] = _clock(path, name, dataset)
         stand_toml = _text(log[STAND_CONFIG_DATASET][()]) if STAND_CONFIG_DATASET in log else None
     rates = {rate for rate, _ in clocks.values()}

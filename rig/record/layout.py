@@ -9,8 +9,29 @@ from __future__ import annotations
 import h5py
 import numpy as np
 
+from rig.errors import RigInputError
+
 FORMAT_NAME = "rig-log"
 FORMAT_VERSION = 1
+
+
+def readable_format_version(path: object, value: object) -> int:
+    """A log's `format_version` attribute, refused unless a whole number this program reads."""
+    if isinstance(value, bytes):
+        value = value.decode(errors="replace")
+    try:
+        version = int(value)  # type: ignore[call-overload]
+    except (TypeError, ValueError):
+        raise RigInputError(
+            f"{path}: format_version {value!r} is not a whole number; the log is damaged"
+        ) from None
+    if not 0 <= version <= FORMAT_VERSION:
+        raise RigInputError(
+            f"{path}: log format_version {version} is not one this program reads"
+            f" (0 to {FORMAT_VERSION})"
+        )
+    return version
+
 
 #: Oldest and newest HDF5 object formats the writer may use. The low bound
 #: "earliest" gives a version-0 superblock, which has no file-consistency

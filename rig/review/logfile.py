@@ -8,6 +8,7 @@ and what was expected, which the command line turns into exit status 2.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -147,13 +148,22 @@ class RunLog:
             for name, dataset in group.items():
                 if not isinstance(dataset, h5py.Dataset) or "rate_hz" not in dataset.attrs:
                     continue
-                found[f"{kind}/{name}"] = SeriesInfo(
-                    path=f"{kind}/{name}",
+                path = f"{kind}/{name}"
+                rate_hz = _clock_attr(self.path, path, dataset, "rate_hz")
+                t0_s = _clock_attr(self.path, path, dataset, "t0_s", default=0.0)
+                if not rate_hz > 0 or dataset.ndim != 1 or dataset.dtype.kind not in "fiu":
+                    raise RigInputError(
+                        f"{self.path}: /{path} is not a sample-clocked series (rate_hz"
+                        f" {rate_hz:g}, shape {dataset.shape}, type {dataset.dtype});"
+                        " the log is damaged"
+                    )
+                found[path] = SeriesInfo(
+                    path=path,
                     kind=kind,
                     name=name,
                     units=_plain(dataset.attrs.get("units", "")),
-                    rate_hz=float(dataset.attrs["rate_hz"]),
-                    t0_s=float(dataset.attrs.get("t0_s", 0.0)),
+                    rate_hz=rate_hz,
+                    t0_s=t0_s,
                     n_samples=int(dataset.shape[0]),
                     dataset=dataset,
                 )
@@ -257,18 +267,27 @@ def open_log(path: str | Path) -> RunLog:
         fmt = _plain(file.attrs.get("format", ""))
         if fmt != layout.FORMAT_NAME:
             raise RigInputError(f"{path}: not a rig log (format {fmt!r}, expected 'rig-log')")
-        version = int(file.attrs.get("format_version", 0))
-        if version > layout.FORMAT_VERSION:
-            raise RigInputError(
-                f"{path}: log format_version {version} is newer than this program reads"
-                f" (up to {layout.FORMAT_VERSION})"
-            )
+        layout.readable_format_version(path, file.attrs.get("format_version", 0))
         if layout.STATUS_PATH not in file:
             raise RigInputError(f"{path}: rig log without /status; the file is damaged")
         return RunLog(path, file)
     except BaseException:
         file.close()
         raise
+
+
+def _clock_attr(
+    log: Path, path: str, dataset: h5py.Dataset, name: str, default: float | None = None
+) -> float:
+    """A series' `rate_hz` or `t0_s` as a finite number; the log is damaged otherwise."""
+    value = _plain(dataset.attrs.get(name, default))
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        number = math.nan
+    if not math.isfinite(number):
+        raise RigInputError(f"{log}: /{path} has {name} {value!r}; the log is damaged")
+    return number
 
 
 def _plain(value: Any) -> Any:

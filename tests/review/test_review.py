@@ -270,3 +270,45 @@ def test_a_failed_export_leaves_no_partial_file_and_keeps_the_old_one(
     assert status == 2
     assert out.read_text() == "the previous export\n"
     assert sorted(path.name for path in tmp_path.iterdir()) == ["keep.csv"]
+
+
+def _first_channel(log: h5py.File) -> h5py.Dataset:
+    return next(iter(log["channels"].values()))
+
+
+DAMAGE = {
+    "format-version-text": lambda log: log.attrs.__setitem__("format_version", "one"),
+    "format-version-newer": lambda log: log.attrs.__setitem__("format_version", 99),
+    "rate-zero": lambda log: _first_channel(log).attrs.__setitem__("rate_hz", 0.0),
+    "t0-nan": lambda log: _first_channel(log).attrs.__setitem__("t0_s", float("nan")),
+}
+
+
+@pytest.mark.parametrize(
+    ("damage", "command"),
+    [
+        (damage, command)
+        for damage in sorted(DAMAGE)
+        for command in ("show", "plot", "export", "health")
+        # the health monitor reads the motor series only, not the first channel
+        if command != "health" or damage.startswith("format-version")
+    ],
+)
+def test_a_damaged_log_exits_2_naming_the_damage(
+    runs_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture, damage: str, command: str
+) -> None:
+    log = tmp_path / "damaged.h5"
+    log.write_bytes((runs_dir / "good.h5").read_bytes())
+    with h5py.File(log, "r+") as file:
+        DAMAGE[damage](file)
+    argv = {
+        "show": ["review", "show", str(log)],
+        "plot": ["review", "plot", str(log), "-o", str(tmp_path / "x.png")],
+        "export": ["review", "export", str(log), "--format", "csv", "-o", str(tmp_path / "x.csv")],
+        "health": ["health", "estimate", str(log)],
+    }[command]
+    status = main(argv)
+    message = capsys.readouterr().err.strip()
+    assert status == 2
+    assert "damaged" in message or "format_version" in message, message
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["damaged.h5"]
