@@ -28,6 +28,9 @@ from rig.waveforms import peak
 #: Relative margin allowed over a rating before it counts as exceeded (rounding of inputs).
 RATING_TOLERANCE = 1e-6
 
+#: The longest plan accepted: a month of cycling. Past it a parameter was mistyped.
+MAX_PLAN_S = 30 * 86_400.0
+
 #: Samples per second at which a force command's flow is checked against the valve,
 #: and the most samples one command may take (long commands are checked more coarsely).
 FLOW_CHECK_RATE_HZ = 10_000.0
@@ -91,6 +94,16 @@ class PlanCheck:
 def check_plan(plan: Plan, stand: StandConfig, scan_rate_hz: float) -> PlanCheck:
     """Check every step of `plan` against `stand`; collect rows and violations."""
     result = PlanCheck(plan)
+    if not plan.duration_s <= MAX_PLAN_S:
+        days = plan.duration_s / 86_400
+        result.violations.append(
+            Violation(
+                "plan",
+                f"it would run {days:.3g} days; a plan may last at most"
+                f" {MAX_PLAN_S / 86_400:g} days (fewer cycles or a shorter hold?)",
+            )
+        )
+        return result
     _check_scan_rate(stand, scan_rate_hz, result)
     numbered = [(-1 - index, step) for index, step in enumerate(plan.preflight)]
     numbered += list(enumerate(plan.steps))

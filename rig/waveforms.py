@@ -12,6 +12,7 @@ import bisect
 import csv
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -19,6 +20,7 @@ from typing import Protocol
 
 import h5py
 import numpy as np
+from scipy.optimize import minimize_scalar
 
 from rig.errors import RigInputError
 
@@ -175,17 +177,40 @@ class Sine:
         return self.mean + self.amplitude * envelope * math.sin(2 * math.pi * self.frequency_hz * t)
 
     def extremes(self) -> tuple[float, float]:
+        """Full amplitude when the plateau holds a peak, else found around the middle.
+
+        Without a plateau the rising and falling tapers meet in the middle,
+        and the envelope only rises before it.
+        """
         amplitude = abs(self.amplitude)
         if self.cycles - 2 * self.taper_cycles >= 0.75:
             return (self.mean - amplitude, self.mean + amplitude)
-        return _dense_extremes(self, self.frequency_hz)
+        period_s, middle_s = 1 / self.frequency_hz, self.duration_s / 2
+        start_s, end_s = max(0.0, middle_s - period_s), min(self.duration_s, middle_s + period_s)
+        t_s = np.linspace(start_s, end_s, self._samples(end_s - start_s))
+        values = self.value(t_s)
+        step_s = float(t_s[1] - t_s[0])
+        return (
+            -_polished_peak(lambda t: -self.sample(t), float(t_s[np.argmin(values)]), step_s),
+            _polished_peak(self.sample, float(t_s[np.argmax(values)]), step_s),
+        )
 
     def max_rate(self) -> float:
+        """2 pi f A on the plateau, or more in a taper, which is sampled.
+
+        In a taper the envelope's own slope adds to the sine's; the last taper
+        mirrors the first, so only the first is sampled.
+        """
+        plateau = 2 * math.pi * self.frequency_hz * abs(self.amplitude)
         if self.taper_cycles <= 0:
-            return 2 * math.pi * self.frequency_hz * abs(self.amplitude)
-        count = max(2, int(self.duration_s * self.frequency_hz * _DENSE_SAMPLES_PER_PERIOD))
-        t = np.linspace(0.0, self.duration_s, count)
-        return float(np.max(np.abs(np.diff(self.value(t)) / np.diff(t))))
+            return plateau
+        span_s = min(self.duration_s, (self.taper_cycles + 1) / self.frequency_hz)
+        t = np.linspace(0.0, span_s, self._samples(span_s))
+        taper = float(np.max(np.abs(np.diff(self.value(t)) / np.diff(t))))
+        return max(taper, plateau if self.cycles > 2 * self.taper_cycles else 0.0)
+
+    def _samples(self, span_s: float) -> int:
+        return max(2, int(span_s * self.frequency_hz * _DENSE_SAMPLES_PER_PERIOD))
 
 
 @dataclass(frozen=True)
@@ -600,7 +625,12 @@ def _load_hdf5_profile(path: Path, dataset: str, scale: float, units: str | None
     return Profile(times, values * scale, f"{path}:{dataset}")
 
 
-def _dense_extremes(waveform: Waveform, frequency_hz: float) -> tuple[float, float]:
-    count = max(2, int(waveform.duration_s * frequency_hz * _DENSE_SAMPLES_PER_PERIOD))
-    values = waveform.value(np.linspace(0.0, waveform.duration_s, count))
-    return (float(values.min()), float(values.max()))
+def _polished_peak(function: Callable[[float], float], near_s: float, step_s: float) -> float:
+    """The maximum of `function` within one grid step of `near_s`, to rounding."""
+    found = minimize_scalar(  # in the offset from near_s, so the tolerance is not relative to t
+        lambda offset_s: -function(near_s + offset_s),
+        bounds=(-step_s, step_s),
+        method="bounded",
+        options={"xatol": 1e-12},
+    )
+    return max(function(near_s), -float(found.fun))

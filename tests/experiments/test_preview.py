@@ -57,6 +57,8 @@ def test_defaults_pass_preview(experiment: str, capsys: pytest.CaptureFixture[st
         ("friction", "speeds=40 in/s,1 in/s,2 in/s", "speeds", "rpm"),
         ("stiff_arm", "peak_force=110 kip", "peak_force", "rating"),
         ("load_tracking", "mean_force=110 kip", "mean_force", "rating"),
+        ("passive_damping", "cycles=100000000", "plan", "days"),
+        ("transverse", "cycles=999999999999999999999", "plan", "days"),
     ],
 )
 def test_out_of_rating_is_refused_naming_the_parameter(

@@ -222,3 +222,20 @@ def test_a_window_of_a_recorded_profile_sees_a_spike_between_its_grid_points() -
 def test_a_waveform_with_a_nan_or_negative_time_is_refused(build: Callable[[], object]) -> None:
     with pytest.raises(RigInputError):
         build()
+
+
+@pytest.mark.parametrize(("cycles", "taper"), [(10, 2), (2, 1), (3, 1.5), (1.6, 0.5)])
+def test_tapered_sine_extremes_and_rate_match_a_fine_grid(cycles: float, taper: float) -> None:
+    sine = Sine(1.0, 2.0, 3.0, cycles, taper)
+    t_s = np.linspace(0.0, sine.duration_s, 2_000_001)
+    fine = sine.value(t_s)
+    assert sine.extremes() == pytest.approx((fine.min(), fine.max()), abs=1e-9)
+    assert sine.max_rate() == pytest.approx(np.abs(np.gradient(fine, t_s)).max(), rel=1e-3)
+
+
+def test_a_sine_of_a_hundred_million_cycles_is_described_without_sampling_them_all() -> None:
+    sine = Sine(0.0, 1.0, 5.0, 100_000_000, 2)
+    assert sine.extremes() == (-1.0, 1.0)
+    assert sine.max_rate() == pytest.approx(2 * math.pi * 5.0, rel=1e-3)
+    no_plateau = Sine(0.0, 1.0, 5.0, 100_000_000, 50_000_000)
+    assert no_plateau.extremes() == pytest.approx((-1.0, 1.0), abs=1e-6)
