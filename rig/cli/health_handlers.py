@@ -24,6 +24,13 @@ def estimate(args: argparse.Namespace) -> int:
     """Read, assess, report."""
     record = read_record(args.log)
     setup = _setup(args, record)
+    nyquist_hz = 0.5 / record.dt_s
+    for name, cutoff_hz in setup.cutoffs_hz().items():
+        if not cutoff_hz < nyquist_hz:
+            raise RigInputError(
+                f"{setup.source}: {name} {cutoff_hz:g} Hz is not below the record's Nyquist"
+                f" frequency {nyquist_hz:g} Hz"
+            )
     console.print(
         f"health: {record.samples} samples at {1.0 / record.dt_s:.6g} Hz from {record.source}; "
         f"machine from {setup.source}",
@@ -47,10 +54,15 @@ def _setup(args: argparse.Namespace, record: MotorRecord) -> HealthSetup:
     if record.stand_toml is not None:
         source = f"{record.source}:/config/stand [motor]"
         return setup_from_machine(machine_from_stand_toml(record.stand_toml, source), source)
-    if record.source.endswith((".h5", ".hdf5")) or not DEFAULT_STAND_CONFIG.is_file():
+    if record.source.endswith((".h5", ".hdf5")):
         raise RigInputError(
-            f"{record.source}: no machine to assume (the file holds no /config/stand and "
-            f"{DEFAULT_STAND_CONFIG} is not here); pass --machine M.toml"
+            f"{record.source}: the log holds no /config/stand to take the motor from;"
+            " pass --machine M.toml"
+        )
+    if not DEFAULT_STAND_CONFIG.is_file():
+        raise RigInputError(
+            f"{record.source}: no machine to assume ({DEFAULT_STAND_CONFIG} is not here);"
+            " pass --machine M.toml"
         )
     try:
         text = DEFAULT_STAND_CONFIG.read_text(encoding="utf-8")

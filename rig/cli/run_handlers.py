@@ -30,13 +30,19 @@ def _run_with_progress(request: RunRequest, quiet: bool) -> RunResult:
         TextColumn("{task.completed:.1f}/{task.total:.1f} s simulated"),
         TimeElapsedColumn(),
     )
-    with Progress(*columns, console=console, transient=True, disable=quiet) as progress:
-        task = progress.add_task(request.experiment, total=1.0)
+    progress = Progress(*columns, console=console, transient=True, disable=quiet)
+    task = progress.add_task(request.experiment, total=1.0)
 
-        def update(t_s: float, total_s: float, step: str) -> None:
-            progress.update(task, completed=t_s, total=max(total_s, t_s), description=step)
+    def update(t_s: float, total_s: float, step: str) -> None:
+        if not progress.live.is_started:
+            progress.start()  # only once the run moves: a refused run prints its one line alone
+        progress.update(task, completed=t_s, total=max(total_s, t_s), description=step)
 
+    try:
         return run_request(request, progress=update)
+    finally:
+        if progress.live.is_started:
+            progress.stop()
 
 
 def _print_result(result: RunResult) -> None:

@@ -39,10 +39,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     drive.set_defaults(handler=_drive)
 
 
+#: Highest bit rate accepted (CAN FD's data phase); the stand's bus runs at 1 Mbit/s.
+MAX_BITRATE = 8_000_000
+
+
 def _drive(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     """Serve until Ctrl-C (or until `stop` is set, for tests)."""
-    import can  # noqa: PLC0415 (the CLI starts fast; CAN and the plant load only for this command)
-
+    # the CLI starts fast: CAN and the plant load only for this command
     from drivers.transports.can_bus import open_can_bus  # noqa: PLC0415
     from rig.backends.plant_parameters import plant_parameters  # noqa: PLC0415
     from rig.config import Cia402Device, load_stand  # noqa: PLC0415
@@ -51,6 +54,11 @@ def _drive(args: argparse.Namespace, stop: threading.Event | None = None) -> int
 
     if not 1 <= args.node_id <= 127:
         raise RigInputError(f"--node-id: a CANopen node ID is 1..127, got {args.node_id}")
+    if not 0 < args.bitrate <= MAX_BITRATE:
+        raise RigInputError(
+            f"--bitrate: expected 1 to {MAX_BITRATE} bit/s (the stand's bus: 1000000),"
+            f" got {args.bitrate}"
+        )
     stand = load_stand(args.config)
     drives = [name for name, device in stand.devices.items() if isinstance(device, Cia402Device)]
     if not drives:
@@ -59,9 +67,12 @@ def _drive(args: argparse.Namespace, stop: threading.Event | None = None) -> int
     motor = UnloadedMotor(parameters.motor, parameters.drive)
     try:
         bus = open_can_bus(args.interface, args.channel, args.bitrate)
-    except (can.CanError, ValueError, ImportError, OSError) as exc:
+    except (
+        Exception
+    ) as exc:  # python-can backends fail in their own ways (a missing vendor library)
         raise RigInputError(
-            f"--interface {args.interface} --channel {args.channel}: cannot open the bus: {exc}"
+            f"--interface {args.interface} --channel {args.channel}: cannot open the bus:"
+            f" {type(exc).__name__}: {exc}"
         ) from None
     waiting = stop if stop is not None else threading.Event()
     previous = signal.getsignal(signal.SIGINT)

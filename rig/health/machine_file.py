@@ -96,6 +96,14 @@ class HealthSetup:
     detection: DetectionConfig = field(default_factory=DetectionConfig)
     source: str = ""
 
+    def cutoffs_hz(self) -> dict[str, float]:
+        """The low-pass cut-offs the file sets, by their [bank] key (each must be below Nyquist)."""
+        return {
+            key: float(self.bank_options[option])
+            for key, (option, _) in BANK_QUANTITY_KEYS.items()
+            if option.endswith("_cutoff_hz") and self.bank_options.get(option) is not None
+        }
+
 
 #: The seed's bank, used when the machine comes from a stand config.
 DEFAULT_KM_FRACTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)

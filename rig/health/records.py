@@ -62,9 +62,34 @@ def read_record(path: str | Path) -> MotorRecord:
     path = Path(path)
     if not path.is_file():
         raise RigInputError(f"{path}: no such file")
-    if h5py.is_hdf5(path):
-        return read_rig_log(path)
-    return read_csv(path)
+    record = read_rig_log(path) if h5py.is_hdf5(path) else read_csv(path)
+    _check_assessable(record)
+    return record
+
+
+#: Largest magnitude of any motor signal accepted (A, rad/s, V, N*m): past it the file is wrong.
+PLAUSIBLE_MAGNITUDE = 1e6
+
+
+def _check_assessable(record: MotorRecord) -> None:
+    """Refuse a record the estimators cannot learn from: no motion, or values off any scale."""
+    signals = {
+        "current": record.current_a,
+        "speed": record.speed_rad_s,
+        "voltage": record.voltage_v,
+        "load torque": record.load_torque_nm,
+    }
+    for name, values in signals.items():
+        if not np.all(np.abs(values) < PLAUSIBLE_MAGNITUDE):
+            raise RigInputError(
+                f"{record.source}: the motor {name} reaches {np.max(np.abs(values)):.3g},"
+                f" beyond any motor on this stand (|value| < {PLAUSIBLE_MAGNITUDE:g})"
+            )
+    if np.ptp(record.current_a) == 0 and np.ptp(record.speed_rad_s) == 0:
+        raise RigInputError(
+            f"{record.source}: the motor current and speed never change; the health monitor"
+            " needs a record of the motor moving"
+        )
 
 
 def read_csv(path: str | Path) -> MotorRecord:

@@ -81,8 +81,10 @@ def test_run_refuses_what_preview_refuses_before_anything_is_written(
 ) -> None:
     arguments = ["run", "transient", "--set", "peak_force=120 kip", "--yes", "--out", str(tmp_path)]
     assert main(arguments) == 2
-    message = capsys.readouterr().err.strip()
-    assert len(message.splitlines()) == 1 and "peak_force" in message
+    message = capsys.readouterr().err
+    assert (
+        message.count("\n") == 1 and message.startswith("rig: error:") and "peak_force" in message
+    )
     assert not tmp_path.exists() or not list(tmp_path.iterdir())
 
 

@@ -145,6 +145,8 @@ def test_csv_without_machine_and_no_stand_config(
         (("km_fractions = [", "km_fractions = [1.2, "), ("km_fractions", "increasing")),
         (("[bank]", "[detection]\nestimator = 'guess'\n[bank]"), ("estimator", "ekf")),
         (("[machine]", "[machine"), ("not valid TOML",)),
+        (('km = "3.75 N*m/A"', 'km = "nan N*m/A"'), ("[machine] km", "finite")),
+        (("[bank]", '[bank]\nparameter_cutoff = "1e6 Hz"'), ("parameter_cutoff", "Nyquist")),
     ],
 )
 def test_bad_machine_file(
@@ -195,3 +197,16 @@ def test_rig_log_stand_config_without_motor(
 ) -> None:
     log = write_rig_log(tmp_path / "run.h5", seed_run, stand_toml='[stand]\nname = "x"\n')
     expect_input_error(capsys, [str(log)], "/config/stand", "[motor]")
+
+
+@pytest.mark.parametrize(
+    ("value", "fragments"),
+    [(0.0, ("never change", "moving")), (1e300, ("reaches 1e+300", "beyond any motor"))],
+)
+def test_a_record_the_estimators_cannot_learn_from_exits_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], value: float, fragments: tuple[str, ...]
+) -> None:
+    csv = tmp_path / "flat.csv"
+    rows = "".join(f"{k / 1000},{value},{value},{value},{value}\n" for k in range(2000))
+    csv.write_text("t_s,current_A,speed_rad_s,voltage_V,load_torque_Nm\n" + rows)
+    expect_input_error(capsys, [str(csv), "--machine", str(SEED_MACHINE_FILE)], *fragments)

@@ -30,6 +30,15 @@ def test_a_node_id_out_of_range_is_bad_input() -> None:
     )
 
 
+def test_a_bit_rate_out_of_range_is_bad_input() -> None:
+    arguments = ["sim", "drive", "--interface", "virtual", "--channel", "x", "--bitrate", "-5"]
+    assert main(arguments) == 2
+
+
+def test_an_interface_whose_vendor_library_is_missing_is_bad_input() -> None:
+    assert main(["sim", "drive", "--interface", "kvaser", "--channel", "0"]) == 2
+
+
 def test_a_missing_config_is_bad_input() -> None:
     arguments = ["sim", "drive", "--interface", "virtual", "--channel", "x", "--config", "no.toml"]
     assert main(arguments) == 2
