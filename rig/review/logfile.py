@@ -254,7 +254,8 @@ def open_log(path: str | Path) -> RunLog:
     """Open a rig log read-only, or raise RigInputError saying why it is not one."""
     path = Path(path)
     if not path.is_file():
-        raise RigInputError(f"{path}: no such log file (expected a rig .h5 log)")
+        what = "is a folder" if path.is_dir() else "no such log file"
+        raise RigInputError(f"{path}: {what} (expected a rig .h5 log)")
     if not h5py.is_hdf5(path):
         raise RigInputError(f"{path}: not an HDF5 file (expected a rig .h5 log)")
     try:
