@@ -1224,7 +1224,8 @@ class Runner:
         Each stage is attempted on its own, so one that fails (a drive that no
         longer answers, a scan that cannot be read) does not skip the others;
         the closing `safe` event lists what was done and what could not be
-        confirmed. `lost_device` names a device whose failure ended the run.
+        confirmed. The outputs are set directly once more at the end, whatever
+        happened. `lost_device` names a device whose failure ended the run.
         """
         start = self.stand_time_s
         if self.machine.can("safe"):
@@ -1256,8 +1257,7 @@ class Runner:
         except Exception as exc:
             unconfirmed.append(f"the safe-state procedure itself ({exc})")
         finally:
-            if unconfirmed:
-                self._direct_safe_actions(beacon=tripped)
+            self._direct_safe_actions(beacon=tripped)
         self._safe_time_s = self.stand_time_s - start
         if self.machine.can("tripped") and tripped:
             self.machine.fire("tripped")
