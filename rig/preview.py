@@ -251,15 +251,33 @@ def force_command_flow(
     rises and p_s + p_L while it falls, with p_L = |F| / A and the supply at
     relief. A is the loaded side's area: the cap end pushing, the annulus
     pulling. Returns (force N, demand m^3/s, capacity m^3/s) sampled in time.
+
+    A command too long to sample at FLOW_CHECK_RATE_HZ is bounded instead:
+    its fastest rate, rising, at its largest load (one sample, which may warn
+    where sampling would not, never the other way round).
     """
+    duration_s = waveform.duration_s
+    if duration_s * FLOW_CHECK_RATE_HZ > FLOW_CHECK_MAX_SAMPLES:
+        low, high = waveform.extremes()
+        peak_n = high if abs(high) >= abs(low) else low
+        force_n = np.array([peak_n])
+        rate_n_per_s = np.array([math.copysign(waveform.max_rate(), peak_n)])
+    else:
+        samples = max(3, math.ceil(duration_s * FLOW_CHECK_RATE_HZ))
+        t_s = np.linspace(0.0, duration_s, samples)
+        force_n = np.asarray(waveform.value(t_s), dtype=float)
+        rate_n_per_s = np.gradient(force_n, t_s) if duration_s > 0 else np.zeros_like(force_n)
+    demand_m3_s, capacity_m3_s = _valve_flows(force_n, rate_n_per_s, cylinder_name, stand)
+    return force_n, demand_m3_s, capacity_m3_s
+
+
+def _valve_flows(
+    force_n: np.ndarray, rate_n_per_s: np.ndarray, cylinder_name: str, stand: StandConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """Flow asked of the valve and flow it can pass at each (force, rate): see above."""
     cylinder = stand.cylinders[cylinder_name]
     train = stand.load_train
     hydraulics = stand.hydraulics
-    duration_s = waveform.duration_s
-    samples = int(min(FLOW_CHECK_MAX_SAMPLES, max(3, math.ceil(duration_s * FLOW_CHECK_RATE_HZ))))
-    t_s = np.linspace(0.0, duration_s, samples)
-    force_n = np.asarray(waveform.value(t_s), dtype=float)
-    rate_n_per_s = np.gradient(force_n, t_s) if duration_s > 0 else np.zeros_like(force_n)
     compliance_m_per_n = (
         1 / train.rod_stiffness_n_per_m
         + 1 / train.screw_stiffness_n_per_m
@@ -279,7 +297,7 @@ def force_command_flow(
     capacity_m3_s = valve.rated_flow_m3_s * np.sqrt(
         np.clip(drop_pa, 0.0, None) / valve.rated_pressure_drop_pa
     )
-    return force_n, demand_m3_s, capacity_m3_s
+    return demand_m3_s, capacity_m3_s
 
 
 def _check_force_flow(

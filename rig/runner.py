@@ -842,8 +842,8 @@ class Runner:
             np.maximum(record.maximum, high, out=record.maximum)
         record.last = self._last_values.copy()
         state = self._cycle_state
-        if state is not None:
-            self._track_cycle(state, low, high)
+        if state is not None and self.machine.state is not RunState.HOLDING:
+            self._track_cycle(state, low, high)  # a held step is not cycling: its clock stops
 
     def _track_cycle(self, state: dict[str, Any], low: np.ndarray, high: np.ndarray) -> None:
         column = self._column[state["channel"]]
@@ -1160,7 +1160,12 @@ class Runner:
         event = Event(self.stand_time_s if t_s is None else t_s, severity, kind, source, message)
         self.events.append(event)
         for sink in self.sinks:
-            sink.event(event.t_s, severity, kind, source, message)
+            try:
+                sink.event(event.t_s, severity, kind, source, message)
+            except Exception as exc:  # a failed log must never keep the stand from its safe state
+                self.events.append(
+                    Event(event.t_s, "error", "recording", "runner", f"event not recorded: {exc}")
+                )
 
     def _units(self, signal: str) -> str:
         if signal in self.stand.channels:
@@ -1386,9 +1391,9 @@ class Runner:
                 "pump unload",
                 lambda: self.io.set_lines(unload_valve=False, pump_run=False, beacon=beacon),
             ),
+            # last: a drive that stopped answering costs its timeout, and is asked once more
+            ("drive disable", self.io.drive.disable),
         ]
-        if not self._drive_lost:
-            actions.append(("drive disable", self.io.drive.disable))
         for name, action in actions:
             try:
                 action()

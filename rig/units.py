@@ -28,6 +28,9 @@ def registry() -> pint.UnitRegistry:
 
 #: One number, then a unit expression in which digits appear only as exponents.
 _NUMBER = re.compile(r"\s*[-+]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|nan|inf(?:inity)?)", re.I)
+#: What a unit expression may not hold once its exponents are taken out: a second number,
+#: arithmetic between quantities, separators, or a non-finite word.
+_NOT_IN_A_UNIT = re.compile(r"[\d=,;+-]|\b(?:nan|inf(?:inity)?)\b", re.I)
 _EXPONENT = re.compile(r"(?:\^|\*\*)\s*\(?[-+]?\d+(?:\.\d+)?\)?")
 
 
@@ -45,7 +48,9 @@ def parse_quantity(text: str, unit: str) -> float:
     unit_text = cleaned[number.end() :] if number else cleaned
     if number is not None and not math.isfinite(float(number.group())):
         raise QuantityError(f"{text!r} is not a finite quantity (expected {describe(unit)})")
-    if number is None or re.search(r"[\d=,;]", _EXPONENT.sub("", unit_text)):
+    if number is None or re.search(
+        r"[\d=,;+-]|\b(?:nan|inf(?:inity)?)\b", _EXPONENT.sub("", unit_text), re.I
+    ):
         raise QuantityError(f"{text!r} is not one number and a unit (expected {describe(unit)})")
     try:
         quantity: pint.Quantity = ureg.Quantity(cleaned)

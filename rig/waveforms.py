@@ -198,19 +198,25 @@ class Sine:
     def max_rate(self) -> float:
         """2 pi f A on the plateau, or more in a taper, which is sampled.
 
-        In a taper the envelope's own slope adds to the sine's; the last taper
-        mirrors the first, so only the first is sampled.
+        In a taper the envelope's own slope adds to the sine's, so both tapers
+        are sampled, and nothing in between.
         """
         plateau = 2 * math.pi * self.frequency_hz * abs(self.amplitude)
         if self.taper_cycles <= 0:
             return plateau
         span_s = min(self.duration_s, (self.taper_cycles + 1) / self.frequency_hz)
-        t = np.linspace(0.0, span_s, self._samples(span_s))
-        taper = float(np.max(np.abs(np.diff(self.value(t)) / np.diff(t))))
+        taper = 0.0
+        for start_s in (0.0, self.duration_s - span_s):  # the two tapers need not mirror
+            t = np.linspace(start_s, start_s + span_s, self._samples(span_s))
+            taper = max(taper, float(np.max(np.abs(np.diff(self.value(t)) / np.diff(t)))))
         return max(taper, plateau if self.cycles > 2 * self.taper_cycles else 0.0)
 
     def _samples(self, span_s: float) -> int:
-        return max(2, int(span_s * self.frequency_hz * _DENSE_SAMPLES_PER_PERIOD))
+        """Samples over `span_s`: 400 per period, and 400 per taper however short it is."""
+        per_s = self.frequency_hz * _DENSE_SAMPLES_PER_PERIOD
+        if self.taper_cycles > 0:
+            per_s *= max(1.0, 1.0 / self.taper_cycles)
+        return max(2, int(span_s * per_s))
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ from rig.cli import main
 from rig.config import load_stand
 from rig.preview import force_command_flow
 from rig.units import convert
-from rig.waveforms import Ramp
+from rig.waveforms import Ramp, Sine
 
 STAND = load_stand(Path(__file__).resolve().parents[2] / "configs" / "stand.toml")
 LBF_N = 4.4482216152605
@@ -85,3 +85,12 @@ def test_preview_warns_of_the_steps_the_valve_cannot_follow_and_only_those(
     assert not any(step.startswith(("L1", "L2")) for step in warned)
     shock = next(row for row in report["steps"] if row["name"] == "design shock (100 kip)")
     assert shock["flow_gal_min"] > 26.0, "the shock asks for more than the valve's rating"
+
+
+def test_a_command_too_long_to_sample_is_bounded_never_under_reported() -> None:
+    short = Sine(0.0, 50_000 * LBF_N, 5.0, 100)
+    endless = Sine(0.0, 50_000 * LBF_N, 5.0, 1_000_000)  # 55 hours: past what is sampled
+    _, demand, capacity = force_command_flow(short, "large", STAND)
+    _, bound_demand, bound_capacity = force_command_flow(endless, "large", STAND)
+    assert bound_demand.size == 1
+    assert (bound_demand / bound_capacity).max() >= (demand / capacity).max()

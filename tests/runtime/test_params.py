@@ -53,6 +53,8 @@ def test_set_overrides_and_file(tmp_path: Path) -> None:
         ("frequency=2 Hz, 5", "not one number and a unit"),
         ("peak_force=30 kip=3", "not one number and a unit"),
         ("levels=10 kip, nan kip", "not a finite quantity"),
+        ("frequency=2 Hz + Hz", "not one number and a unit"),
+        ("frequency=2 Hz^nan", "not one number and a unit"),
     ],
 )
 def test_bad_override_names_the_parameter(override: str, message: str) -> None:

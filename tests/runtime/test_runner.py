@@ -15,11 +15,14 @@ from rig.sequence import (
     Plan,
     StepLimit,
     check,
+    cycle,
     gate,
     hold,
     ramp,
     set_device,
 )
+from rig.stand import DeviceSilentError
+from rig.waveforms import Sine
 from tests.runtime.fake_stand import FakeStand
 
 STAND = load_stand(Path(__file__).resolve().parents[2] / "configs" / "stand.toml")
@@ -241,6 +244,93 @@ def test_a_resumed_ramp_goes_on_from_where_the_hold_froze_it() -> None:
     window = 100  # 50 ms of 2 kHz scans
     rates_lbf_s = np.diff(history[::window, 1]) / np.diff(history[::window, 0]) / LBF
     assert rates_lbf_s.max() < 1.5 * 2_000, "no jump to where the ramp would have been"
+
+
+class CycleSink:
+    """Collects the per-cycle rows the runner hands over; a cycle sink needs only this."""
+
+    def __init__(self) -> None:
+        self.indices: list[int] = []
+
+    def cycles(self, name: str, cycle_index: np.ndarray, *args: object, **kwargs: object) -> None:
+        self.indices += [int(index) for index in cycle_index]
+
+
+def test_a_hold_inside_a_cycle_step_neither_counts_nor_repeats_cycles() -> None:
+    fake = FakeStand(STAND)
+    fake.operator.answers = [True]
+    sine = Sine(10_000 * LBF, 5_000 * LBF, 1.0, 6)
+    plan = Plan(
+        "test",
+        (
+            ramp("up", "large", "force", 0.0, 10_000 * LBF, 40_000 * LBF),
+            cycle("sine", "large", sine, period_s=1.0, cycles_channel="thrust_rod"),
+        ),
+    )
+    runner = Runner(fake, STAND, plan, options())
+    sink = CycleSink()
+    runner.cycle_sink = sink  # type: ignore[assignment]
+    original, answer = fake.read_block, fake.operator.confirm
+    calls = {"n": 0}
+    held_long_enough = threading.Event()
+
+    def read_block():  # type: ignore[no-untyped-def]
+        calls["n"] += 1
+        if calls["n"] == 4000:  # 1.5 s into the sine
+            runner.interrupt()
+        if calls["n"] == 16000:  # six seconds of hold: six fake cycles if it kept counting
+            held_long_enough.set()
+        return original()
+
+    def confirm(prompt: str) -> bool:
+        held_long_enough.wait(timeout=30)
+        return answer(prompt)
+
+    fake.read_block = read_block  # type: ignore[method-assign]
+    fake.operator.confirm = confirm  # type: ignore[method-assign]
+    assert runner.execute().status == "completed"
+    assert sink.indices == sorted(set(sink.indices)), "no cycle counted twice"
+    assert max(sink.indices) <= 5, "no cycles made up while held"
+
+
+def test_a_drive_disable_that_fails_once_is_tried_again() -> None:
+    fake = FakeStand(STAND)
+    fake.drive.silent_at_s = 1.0
+    disables = {"n": 0}
+
+    def disable_answering_the_second_time() -> None:
+        disables["n"] += 1
+        if disables["n"] == 1:
+            raise DeviceSilentError("drive", "no answer to the disable")
+        fake.drive.enabled = False
+
+    fake.drive.disable = disable_answering_the_second_time  # type: ignore[method-assign]
+    outcome = Runner(fake, STAND, ramp_hold_plan(), options()).execute()
+    assert outcome.status == "tripped"
+    assert disables["n"] == 2 and not fake.drive.enabled
+
+
+def test_a_log_that_fails_does_not_keep_the_stand_from_its_safe_state() -> None:
+    class BrokenLog:
+        def append(self, *args: object) -> None:
+            raise OSError(28, "No space left on device")
+
+        def event(self, *args: object) -> None:
+            raise OSError(28, "No space left on device")
+
+        def step_started(self, *args: object) -> None:
+            pass
+
+        def step_finished(self, *args: object) -> None:
+            pass
+
+    fake = FakeStand(STAND)
+    runner = Runner(fake, STAND, ramp_hold_plan(), options())
+    runner.sinks.append(BrokenLog())  # type: ignore[arg-type]
+    outcome = runner.execute()
+    assert outcome.status != "completed"
+    assert any(event.kind == "recording" for event in outcome.events)
+    assert_safe(fake)
 
 
 def test_drive_fault_trips() -> None:

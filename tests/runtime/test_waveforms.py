@@ -224,7 +224,9 @@ def test_a_waveform_with_a_nan_or_negative_time_is_refused(build: Callable[[], o
         build()
 
 
-@pytest.mark.parametrize(("cycles", "taper"), [(10, 2), (2, 1), (3, 1.5), (1.6, 0.5)])
+@pytest.mark.parametrize(
+    ("cycles", "taper"), [(10, 2), (2, 1), (3, 1.5), (1.6, 0.5), (2.25, 0.1), (1.789, 0.0063)]
+)
 def test_tapered_sine_extremes_and_rate_match_a_fine_grid(cycles: float, taper: float) -> None:
     sine = Sine(1.0, 2.0, 3.0, cycles, taper)
     t_s = np.linspace(0.0, sine.duration_s, 2_000_001)
