@@ -68,8 +68,14 @@ class ConfigError(RigInputError):
 # --- quantity fields -----------------------------------------------------------
 
 
-def _quantity(unit: str, example: str) -> Callable[[Any], float]:
-    """A pydantic before-validator turning quantity text into a float in `unit`."""
+def _quantity(
+    unit: str, example: str, sign: Literal["positive", "non-negative"] | None = None
+) -> Callable[[Any], float]:
+    """A pydantic before-validator turning quantity text into a float in `unit`.
+
+    `sign` refuses zero and negative values ("positive") or negative ones,
+    quoting the text as written, in the operator's unit.
+    """
 
     def parse(value: Any) -> float:
         if isinstance(value, bool) or not isinstance(value, str):
@@ -78,9 +84,14 @@ def _quantity(unit: str, example: str) -> Callable[[Any], float]:
                 f" such as '{example}', got {value!r}"
             )
         try:
-            return parse_quantity(value, unit)
+            number = parse_quantity(value, unit)
         except QuantityError as exc:
             raise ValueError(f"{exc}; for example '{example}'") from None
+        if sign == "positive" and not number > 0:
+            raise ValueError(f"must be positive, got {value!r}")
+        if sign == "non-negative" and number < 0:
+            raise ValueError(f"must not be negative, got {value!r}")
+        return number
 
     return parse
 
@@ -88,12 +99,6 @@ def _quantity(unit: str, example: str) -> Callable[[Any], float]:
 def _check_positive(value: float) -> float:
     if not value > 0 or not math.isfinite(value):
         raise ValueError(f"must be a positive rating, got {value:g}")
-    return value
-
-
-def _check_non_negative(value: float) -> float:
-    if value < 0 or not math.isfinite(value):
-        raise ValueError(f"must not be negative, got {value:g}")
     return value
 
 
@@ -111,47 +116,49 @@ def _positive_number(value: Any) -> float:
     return _check_positive(float(value))
 
 
-_Pos = BeforeValidator(_check_positive)
-_NonNeg = BeforeValidator(_check_non_negative)
-
-# Annotated types: parse first (innermost validator runs last with BeforeValidator,
-# so the positivity check is listed first and runs after the unit conversion).
-Length = Annotated[float, _Pos, BeforeValidator(_quantity("m", "8 in"))]
+# Quantity types: text with its unit, converted to SI, with the sign each must have.
+Length = Annotated[float, BeforeValidator(_quantity("m", "8 in", "positive"))]
 LengthAny = Annotated[float, BeforeValidator(_quantity("m", "0.5 in"))]
-Mass = Annotated[float, _Pos, BeforeValidator(_quantity("kg", "60 lb"))]
-Force = Annotated[float, _Pos, BeforeValidator(_quantity("N", "100 kip"))]
-ForceNonNeg = Annotated[float, _NonNeg, BeforeValidator(_quantity("N", "10 lbf"))]
-Pressure = Annotated[float, _Pos, BeforeValidator(_quantity("Pa", "2500 psi"))]
-PressureNonNeg = Annotated[float, _NonNeg, BeforeValidator(_quantity("Pa", "50 psi"))]
-Flow = Annotated[float, _Pos, BeforeValidator(_quantity("m^3/s", "26 gal/min"))]
-FlowNonNeg = Annotated[float, _NonNeg, BeforeValidator(_quantity("m^3/s", "0.3 gal/min"))]
-Volume = Annotated[float, _Pos, BeforeValidator(_quantity("m^3", "10 in^3"))]
-Power = Annotated[float, _Pos, BeforeValidator(_quantity("W", "40 hp"))]
-Duration = Annotated[float, _Pos, BeforeValidator(_quantity("s", "0.3 s"))]
-Frequency = Annotated[float, _Pos, BeforeValidator(_quantity("Hz", "1 kHz"))]
-Current = Annotated[float, _Pos, BeforeValidator(_quantity("A", "15 mA"))]
-Voltage = Annotated[float, _Pos, BeforeValidator(_quantity("V", "10 V"))]
+Mass = Annotated[float, BeforeValidator(_quantity("kg", "60 lb", "positive"))]
+Force = Annotated[float, BeforeValidator(_quantity("N", "100 kip", "positive"))]
+ForceNonNeg = Annotated[float, BeforeValidator(_quantity("N", "10 lbf", "non-negative"))]
+Pressure = Annotated[float, BeforeValidator(_quantity("Pa", "2500 psi", "positive"))]
+PressureNonNeg = Annotated[float, BeforeValidator(_quantity("Pa", "50 psi", "non-negative"))]
+Flow = Annotated[float, BeforeValidator(_quantity("m^3/s", "26 gal/min", "positive"))]
+FlowNonNeg = Annotated[float, BeforeValidator(_quantity("m^3/s", "0.3 gal/min", "non-negative"))]
+Volume = Annotated[float, BeforeValidator(_quantity("m^3", "10 in^3", "positive"))]
+Power = Annotated[float, BeforeValidator(_quantity("W", "40 hp", "positive"))]
+Duration = Annotated[float, BeforeValidator(_quantity("s", "0.3 s", "positive"))]
+Frequency = Annotated[float, BeforeValidator(_quantity("Hz", "1 kHz", "positive"))]
+Current = Annotated[float, BeforeValidator(_quantity("A", "15 mA", "positive"))]
+Voltage = Annotated[float, BeforeValidator(_quantity("V", "10 V", "positive"))]
 VoltageAny = Annotated[float, BeforeValidator(_quantity("V", "0 V"))]
-Resistance = Annotated[float, _Pos, BeforeValidator(_quantity("ohm", "350 ohm"))]
-Inductance = Annotated[float, _Pos, BeforeValidator(_quantity("H", "1.5 mH"))]
-Inertia = Annotated[float, _Pos, BeforeValidator(_quantity("kg*m^2", "0.035 kg*m^2"))]
-Torque = Annotated[float, _NonNeg, BeforeValidator(_quantity("N*m", "4 in*lbf"))]
-RotaryDamping = Annotated[float, _NonNeg, BeforeValidator(_quantity("N*m*s/rad", "0.01 N*m*s/rad"))]
-AngularSpeed = Annotated[float, _Pos, BeforeValidator(_quantity("rad/s", "3000 rpm"))]
-Stiffness = Annotated[float, _Pos, BeforeValidator(_quantity("N/m", "1650 lbf/in"))]
-LinearDamping = Annotated[float, _NonNeg, BeforeValidator(_quantity("N*s/m", "20 lbf*s/in"))]
-Leakage = Annotated[float, _NonNeg, BeforeValidator(_quantity("m^3/s/Pa", "1e-4 gal/min/psi"))]
-Density = Annotated[float, _Pos, BeforeValidator(_quantity("kg/m^3", "870 kg/m^3"))]
-Modulus = Annotated[float, _Pos, BeforeValidator(_quantity("Pa", "206 GPa"))]
-TorqueConstant = Annotated[float, _Pos, BeforeValidator(_quantity("N*m/A", "1.8 N*m/A"))]
+Resistance = Annotated[float, BeforeValidator(_quantity("ohm", "350 ohm", "positive"))]
+Inductance = Annotated[float, BeforeValidator(_quantity("H", "1.5 mH", "positive"))]
+Inertia = Annotated[float, BeforeValidator(_quantity("kg*m^2", "0.035 kg*m^2", "positive"))]
+Torque = Annotated[float, BeforeValidator(_quantity("N*m", "4 in*lbf", "non-negative"))]
+RotaryDamping = Annotated[
+    float, BeforeValidator(_quantity("N*m*s/rad", "0.01 N*m*s/rad", "non-negative"))
+]
+AngularSpeed = Annotated[float, BeforeValidator(_quantity("rad/s", "3000 rpm", "positive"))]
+Stiffness = Annotated[float, BeforeValidator(_quantity("N/m", "1650 lbf/in", "positive"))]
+LinearDamping = Annotated[float, BeforeValidator(_quantity("N*s/m", "20 lbf*s/in", "non-negative"))]
+Leakage = Annotated[
+    float, BeforeValidator(_quantity("m^3/s/Pa", "1e-4 gal/min/psi", "non-negative"))
+]
+Density = Annotated[float, BeforeValidator(_quantity("kg/m^3", "870 kg/m^3", "positive"))]
+Modulus = Annotated[float, BeforeValidator(_quantity("Pa", "206 GPa", "positive"))]
+TorqueConstant = Annotated[float, BeforeValidator(_quantity("N*m/A", "1.8 N*m/A", "positive"))]
 Ratio = Annotated[float, BeforeValidator(_positive_number)]
 Efficiency = Annotated[float, BeforeValidator(_check_fraction)]
-VoltageRate = Annotated[float, _NonNeg, BeforeValidator(_quantity("V/s", "0.01 V/s"))]
-ForceRate = Annotated[float, _Pos, BeforeValidator(_quantity("N/s", "200 kip/s"))]
-AmpsPerVolt = Annotated[float, _Pos, BeforeValidator(_quantity("A/V", "1.5 mA/V"))]
-LoadCoefficient = Annotated[float, _NonNeg, BeforeValidator(_quantity("m", "2e-5 in"))]
-TorsionalStiffness = Annotated[float, _Pos, BeforeValidator(_quantity("N*m/rad", "5e4 N*m/rad"))]
-WearCoefficient = Annotated[float, _NonNeg, BeforeValidator(_quantity("1/N", "1e-9 /lbf"))]
+VoltageRate = Annotated[float, BeforeValidator(_quantity("V/s", "0.01 V/s", "non-negative"))]
+ForceRate = Annotated[float, BeforeValidator(_quantity("N/s", "200 kip/s", "positive"))]
+AmpsPerVolt = Annotated[float, BeforeValidator(_quantity("A/V", "1.5 mA/V", "positive"))]
+LoadCoefficient = Annotated[float, BeforeValidator(_quantity("m", "2e-5 in", "non-negative"))]
+TorsionalStiffness = Annotated[
+    float, BeforeValidator(_quantity("N*m/rad", "5e4 N*m/rad", "positive"))
+]
+WearCoefficient = Annotated[float, BeforeValidator(_quantity("1/N", "1e-9 /lbf", "non-negative"))]
 
 
 class _Model(BaseModel):
@@ -557,9 +564,9 @@ class BridgeCalibration(_Model):
     """A strain-gauge bridge behind a conditioner of fixed gain."""
 
     kind: Literal["bridge"]
-    sensitivity_v_per_v: Annotated[float, _Pos, BeforeValidator(_quantity("V/V", "2 mV/V"))] = (
-        Field(alias="sensitivity")
-    )
+    sensitivity_v_per_v: Annotated[
+        float, BeforeValidator(_quantity("V/V", "2 mV/V", "positive"))
+    ] = Field(alias="sensitivity")
     excitation_v: Voltage = Field(alias="excitation")
     gain: Ratio
     offset_v: VoltageAny = Field(alias="offset")
@@ -707,9 +714,9 @@ class LoopGains(_Model):
     kd: float
     kff: float
     output_limit_a: Current = Field(alias="output_limit")
-    rate_limit_a_per_s: Annotated[float, _Pos, BeforeValidator(_quantity("A/s", "3000 mA/s"))] = (
-        Field(alias="rate_limit")
-    )
+    rate_limit_a_per_s: Annotated[
+        float, BeforeValidator(_quantity("A/s", "3000 mA/s", "positive"))
+    ] = Field(alias="rate_limit")
 
 
 class Feedback(_Model):

@@ -53,6 +53,7 @@ CASES: list[tuple[str, Mutation, str]] = [
     ("unknown-unit", _set("screw.lead", "0.2 blorps"), "screw.lead"),
     ("zero-rating", _set("frame.transient_rating", "0 lbf"), "positive"),
     ("negative-rating", _set("hydraulics.pump.relief_pressure", "-2500 psi"), "relief_pressure"),
+    ("negative-in-its-unit", _set("hydraulics.pump.relief_pressure", "-2500 psi"), "'-2500 psi'"),
     ("two-channels-one-input", _set("channels.thrust_bearing.input", 0), "thrust_bearing.input"),
     ("scan-rate-over-330k", _set("acquisition.scan_rate", "30 kHz"), "acquisition.scan_rate"),
     ("sensor-beyond-input-range", _set("devices.daq1.input_range", "±5 V"), "thrust_rod.range"),
