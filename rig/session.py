@@ -15,7 +15,7 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import astuple, dataclass, field
 from datetime import UTC, datetime
@@ -32,6 +32,7 @@ from rig.live import LiveView
 from rig.planning import Prepared, RunRequest, prepare, refuse_if_unsafe
 from rig.record import ChannelSpec, ClockedGroup, Panel, RunInfo, RunRecorder, append_results
 from rig.runner import CONTROL_COLUMNS, Event, Runner, RunOptions, RunOutcome
+from rig.stand import AnalogChannelInfo
 
 
 @dataclass
@@ -213,27 +214,27 @@ def _analyze(
     return results, None
 
 
+def analog_group(infos: Iterable[AnalogChannelInfo], scan_rate_hz: float) -> ClockedGroup:
+    """The log's "analog" group: every scanned input, its sensor and calibration, raw codes kept."""
+    channels = [
+        ChannelSpec(
+            info.name,
+            info.units,
+            sensor=info.sensor,
+            calibration=info.calibration_json,
+            source=info.source,
+            full_scale=info.full_scale,
+        )
+        for info in infos
+    ]
+    return ClockedGroup("analog", "channels", scan_rate_hz, channels, has_raw=True)
+
+
 def _groups(
     runner: Runner, stand: StandConfig, scan_rate_hz: float, monitor: Any
 ) -> list[ClockedGroup]:
     control_rate_hz = runner.control_rate_hz
-    analog = ClockedGroup(
-        "analog",
-        kind="channels",
-        rate_hz=scan_rate_hz,
-        has_raw=True,
-        channels=[
-            ChannelSpec(
-                info.name,
-                info.units,
-                sensor=info.sensor,
-                calibration=info.calibration_json,
-                source=info.source,
-                full_scale=info.full_scale,
-            )
-            for info in runner.io.analog
-        ],
-    )
+    analog = analog_group(runner.io.analog, scan_rate_hz)
     drive = ClockedGroup(
         "drive",
         kind="channels",

@@ -29,8 +29,9 @@ from rig.backends.stand_io import channel_info
 from rig.config import AnalogChannel, StandConfig, load_stand
 from rig.params import ParameterSet, resolve
 from rig.record import ChannelSpec, ClockedGroup, Panel, RunInfo, RunRecorder
-from rig.runner import CONTROL_COLUMNS
+from rig.runner import CONTROL_COLUMNS, Event
 from rig.sequence import Plan, StepKind
+from rig.session import analog_group
 
 STAND_PATH = Path(__file__).resolve().parents[2] / "configs" / "stand.toml"
 #: Highest analog scan rate a test log is written at.
@@ -63,17 +64,6 @@ class StepSpan:
     def duration_s(self) -> float:
         """Length of the step."""
         return self.t_end_s - self.t_start_s
-
-
-@dataclass(frozen=True)
-class Event:
-    """One row of the log's event table."""
-
-    t_s: float
-    severity: str
-    kind: str
-    source: str
-    message: str
 
 
 def stand() -> StandConfig:
@@ -166,21 +156,12 @@ def constant(value: float) -> Signal:
 
 
 def _analog_group(stand_config: StandConfig, scan_rate_hz: float) -> ClockedGroup:
-    channels = []
-    for device in stand_config.devices:
-        for channel in stand_config.scan_channels(device):
-            info = channel_info(channel)
-            channels.append(
-                ChannelSpec(
-                    info.name,
-                    info.units,
-                    sensor=info.sensor,
-                    calibration=info.calibration_json,
-                    source=info.source,
-                    full_scale=info.full_scale,
-                )
-            )
-    return ClockedGroup("analog", "channels", scan_rate_hz, channels, has_raw=True)
+    infos = [
+        channel_info(channel)
+        for device in stand_config.devices
+        for channel in stand_config.scan_channels(device)
+    ]
+    return analog_group(infos, scan_rate_hz)
 
 
 def _groups(

@@ -205,6 +205,31 @@ def test_ctrl_c_once_holds_and_asks_twice_aborts() -> None:
     assert any(event.kind == "hold" for event in outcome.events)
 
 
+def ctrl_c_then_resume(
+    fake: FakeStand, runner: Runner, interrupt_at_read: int, resume_at_read: int
+) -> None:
+    """Ctrl-C at one block read; the operator answers "resume" only once another is reached."""
+    original, answer = fake.read_block, fake.operator.confirm
+    fake.operator.answers = [True]
+    calls = {"n": 0}
+    held_long_enough = threading.Event()
+
+    def read_block():  # type: ignore[no-untyped-def]
+        calls["n"] += 1
+        if calls["n"] == interrupt_at_read:
+            runner.interrupt()
+        if calls["n"] == resume_at_read:
+            held_long_enough.set()
+        return original()
+
+    def confirm(prompt: str) -> bool:
+        held_long_enough.wait(timeout=30)
+        return answer(prompt)
+
+    fake.read_block = read_block  # type: ignore[method-assign]
+    fake.operator.confirm = confirm  # type: ignore[method-assign]
+
+
 def test_a_resumed_ramp_goes_on_from_where_the_hold_froze_it() -> None:
     fake = FakeStand(STAND)
     fake.operator.answers = [True]
@@ -216,24 +241,7 @@ def test_a_resumed_ramp_goes_on_from_where_the_hold_froze_it() -> None:
         ),
     )
     runner = Runner(fake, STAND, plan, options())
-    original, answer = fake.read_block, fake.operator.confirm
-    calls = {"n": 0}
-    held_long_enough = threading.Event()
-
-    def read_block():  # type: ignore[no-untyped-def]
-        calls["n"] += 1
-        if calls["n"] == 2000:  # 1 s into the 5 s ramp, at about 2 kip
-            runner.interrupt()
-        if calls["n"] == 6000:
-            held_long_enough.set()
-        return original()
-
-    def confirm(prompt: str) -> bool:
-        held_long_enough.wait(timeout=30)
-        return answer(prompt)
-
-    fake.read_block = read_block  # type: ignore[method-assign]
-    fake.operator.confirm = confirm  # type: ignore[method-assign]
+    ctrl_c_then_resume(fake, runner, 2000, 6000)  # 1 s into the 5 s ramp, at about 2 kip
     outcome = runner.execute()
     assert outcome.status == "completed"
     hold_s = next(e.t_s for e in outcome.events if e.kind == "hold")
@@ -270,24 +278,8 @@ def test_a_hold_inside_a_cycle_step_neither_counts_nor_repeats_cycles() -> None:
     runner = Runner(fake, STAND, plan, options())
     sink = CycleSink()
     runner.cycle_sink = sink  # type: ignore[assignment]
-    original, answer = fake.read_block, fake.operator.confirm
-    calls = {"n": 0}
-    held_long_enough = threading.Event()
-
-    def read_block():  # type: ignore[no-untyped-def]
-        calls["n"] += 1
-        if calls["n"] == 4000:  # 1.5 s into the sine
-            runner.interrupt()
-        if calls["n"] == 16000:  # six seconds of hold: six fake cycles if it kept counting
-            held_long_enough.set()
-        return original()
-
-    def confirm(prompt: str) -> bool:
-        held_long_enough.wait(timeout=30)
-        return answer(prompt)
-
-    fake.read_block = read_block  # type: ignore[method-assign]
-    fake.operator.confirm = confirm  # type: ignore[method-assign]
+    # Ctrl-C 1.5 s into the sine; six seconds of hold: six fake cycles if it kept counting
+    ctrl_c_then_resume(fake, runner, 4000, 16000)
     assert runner.execute().status == "completed"
     assert sink.indices == sorted(set(sink.indices)), "no cycle counted twice"
     assert max(sink.indices) <= 5, "no cycles made up while held"
