@@ -199,7 +199,7 @@ def read_rig_log(path: str | Path) -> MotorRecord:
                 raise RigInputError(
                     f"{path}: cannot read {name} ({exc}); expected an intact rig log"
                 ) from exc
-            clocks[name] = _clock(path, name, dataset)
+            clocks[name] = layout.series_clock(path, name.lstrip("/"), dataset, t0_default=None)
         stand_toml = _text(log[STAND_CONFIG_DATASET][()]) if STAND_CONFIG_DATASET in log else None
     rates = {rate for rate, _ in clocks.values()}
     starts = {t0 for _, t0 in clocks.values()}
@@ -258,20 +258,6 @@ def _in_unit(path: Path, name: str, dataset: h5py.Dataset, unit: str) -> FloatAr
         first = int(np.argmax(~np.isfinite(values)))
         raise RigInputError(f"{path}: {name} holds a non-finite value at sample {first}")
     return values
-
-
-def _clock(path: Path, name: str, dataset: h5py.Dataset) -> tuple[float, float]:
-    """(rate_hz, t0_s) of a sample-clocked series."""
-    try:
-        rate_hz = float(dataset.attrs["rate_hz"])
-        t0_s = float(dataset.attrs["t0_s"])
-    except KeyError as exc:
-        raise RigInputError(f"{path}: {name} lacks the attribute {exc.args[0]!r}") from exc
-    except (TypeError, ValueError) as exc:
-        raise RigInputError(f"{path}: {name} has a non-numeric rate_hz or t0_s") from exc
-    if not rate_hz > 0.0 or not math.isfinite(rate_hz):
-        raise RigInputError(f"{path}: {name} has rate_hz {rate_hz}, expected a positive rate")
-    return rate_hz, t0_s
 
 
 def estimate_noise_sigma(signal: FloatArray) -> float:

@@ -6,6 +6,8 @@ recorder and review both take their names from here so they cannot drift.
 
 from __future__ import annotations
 
+import math
+
 import h5py
 import numpy as np
 
@@ -13,6 +15,29 @@ from rig.errors import RigInputError
 
 FORMAT_NAME = "rig-log"
 FORMAT_VERSION = 1
+
+
+def series_clock(
+    log: object, series: str, dataset: h5py.Dataset, t0_default: float | None = 0.0
+) -> tuple[float, float]:
+    """(rate_hz, t0_s) of a sample-clocked series: a positive rate and a finite start.
+
+    A missing `t0_s` is `t0_default` (refused when None); anything else
+    missing, non-numeric or out of range is refused as a damaged log.
+    """
+    numbers = []
+    for name, default in (("rate_hz", None), ("t0_s", t0_default)):
+        if name not in dataset.attrs and default is None:
+            raise RigInputError(f"{log}: /{series} lacks the attribute {name!r}")
+        value = dataset.attrs.get(name, default)
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            number = math.nan
+        if not math.isfinite(number) or (name == "rate_hz" and not number > 0):
+            raise RigInputError(f"{log}: /{series} has {name} {value!r}; the log is damaged")
+        numbers.append(number)
+    return numbers[0], numbers[1]
 
 
 def readable_format_version(path: object, value: object) -> int:

@@ -8,7 +8,6 @@ and what was expected, which the command line turns into exit status 2.
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -149,13 +148,11 @@ class RunLog:
                 if not isinstance(dataset, h5py.Dataset) or "rate_hz" not in dataset.attrs:
                     continue
                 path = f"{kind}/{name}"
-                rate_hz = _clock_attr(self.path, path, dataset, "rate_hz")
-                t0_s = _clock_attr(self.path, path, dataset, "t0_s", default=0.0)
-                if not rate_hz > 0 or dataset.ndim != 1 or dataset.dtype.kind not in "fiu":
+                rate_hz, t0_s = layout.series_clock(self.path, path, dataset)
+                if dataset.ndim != 1 or dataset.dtype.kind not in "fiu":
                     raise RigInputError(
-                        f"{self.path}: /{path} is not a sample-clocked series (rate_hz"
-                        f" {rate_hz:g}, shape {dataset.shape}, type {dataset.dtype});"
-                        " the log is damaged"
+                        f"{self.path}: /{path} is not a sample-clocked series (shape"
+                        f" {dataset.shape}, type {dataset.dtype}); the log is damaged"
                     )
                 found[path] = SeriesInfo(
                     path=path,
@@ -275,20 +272,6 @@ def open_log(path: str | Path) -> RunLog:
     except BaseException:
         file.close()
         raise
-
-
-def _clock_attr(
-    log: Path, path: str, dataset: h5py.Dataset, name: str, default: float | None = None
-) -> float:
-    """A series' `rate_hz` or `t0_s` as a finite number; the log is damaged otherwise."""
-    value = _plain(dataset.attrs.get(name, default))
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        number = math.nan
-    if not math.isfinite(number):
-        raise RigInputError(f"{log}: /{path} has {name} {value!r}; the log is damaged")
-    return number
 
 
 def _plain(value: Any) -> Any:
