@@ -150,7 +150,9 @@ def _check_step(step: Step, stand: StandConfig, result: PlanCheck, article: str)
             step, step.hydraulic, step.cylinder, stand, add, result.warnings.append
         )
         if step.hydraulic.mode == "force" and article == "screw":
-            flow = _check_force_flow(step, step.hydraulic, step.cylinder, stand, result.warnings)
+            flow = _check_force_flow(
+                step, step.hydraulic, step.cylinder, stand, result.warnings.append
+            )
     if step.motor is not None:
         motor_flow = _check_motor(step, step.motor, stand, add)
         if motor_flow is not None:
@@ -226,8 +228,7 @@ def _check_hydraulic(
     if flow > pump_flow * (1 + RATING_TOLERANCE):
         needs = (
             f"{convert(speed, 'm/s', 'in/s'):.3g} in/s on the {cylinder_name} cylinder needs"
-            f" {convert(flow, 'm^3/s', 'gal/min'):.3g} gal/min, more than the pump's"
-            f" {convert(pump_flow, 'm^3/s', 'gal/min'):.3g} gal/min"
+            f" {_gal_min(flow)}, more than the pump's {_gal_min(pump_flow)}"
         )
         if step.settings.get("flow_limited_ok"):
             warn(
@@ -305,7 +306,7 @@ def _check_force_flow(
     command: HydraulicCommand,
     cylinder_name: str,
     stand: StandConfig,
-    warnings: list[Violation],
+    warn: Any,
 ) -> float:
     """Peak flow a force command asks for; a warning where the valve cannot pass it."""
     force_n, demand, capacity = force_command_flow(command.waveform, cylinder_name, stand)
@@ -313,14 +314,13 @@ def _check_force_flow(
         share = np.where(demand > 0, demand / capacity, 0.0)
     worst = int(np.argmax(share))
     if share[worst] > 1 + RATING_TOLERANCE:
-        gal_min = "gal/min"
-        warnings.append(
+        warn(
             Violation(
                 command.parameter or step.name,
-                f"following it needs {convert(float(demand[worst]), 'm^3/s', gal_min):.3g}"
-                f" gal/min at {_lbf(abs(float(force_n[worst])))}; the"
+                f"following it needs {_gal_min(float(demand[worst]))}"
+                f" at {_lbf(abs(float(force_n[worst])))}; the"
                 f" {stand.hydraulics.servo_valve.model} passes"
-                f" {convert(float(capacity[worst]), 'm^3/s', gal_min):.3g} gal/min there:"
+                f" {_gal_min(float(capacity[worst]))} there:"
                 " expect the force to fall short of its command",
             )
         )
@@ -398,8 +398,7 @@ def _check_motor(step: Step, command: MotorCommand, stand: StandConfig, add: Any
             Violation(
                 parameter,
                 f"{convert(nut_speed, 'm/s', 'in/s'):.3g} in/s of the nut makes the {step.cylinder}"
-                f" cylinder swallow {convert(flow, 'm^3/s', 'gal/min'):.3g} gal/min, more than the"
-                f" pump's {convert(pump_flow, 'm^3/s', 'gal/min'):.3g} gal/min",
+                f" cylinder swallow {_gal_min(flow)}, more than the pump's {_gal_min(pump_flow)}",
             )
         )
     if step.hydraulic.mode == "force" and nut_speed > 0:
@@ -492,6 +491,10 @@ def _lbf(force_n: float) -> str:
 
 def _inches(length_m: float) -> str:
     return f"{convert(length_m, 'm', 'in'):.3g} in"
+
+
+def _gal_min(flow_m3_s: float) -> str:
+    return f"{convert(flow_m3_s, 'm^3/s', 'gal/min'):.3g} gal/min"
 
 
 def _psi(pressure_pa: float) -> str:
