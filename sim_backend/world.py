@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
+from numba import njit
 
 from sim_backend.plant import Plant
 from sim_backend.ports import DriveCommand, DriveState
@@ -85,6 +86,23 @@ class FaultableConditioner(Protocol):
     silent: bool
 
 
+@njit(cache=True)
+def _wire_inputs(
+    volts: np.ndarray, columns: np.ndarray, inputs: np.ndarray, n_inputs: int
+) -> np.ndarray:
+    """Each wired input's sensor column of `volts` into an (n, n_inputs) block; others read 0 V.
+
+    A compiled loop, not numpy's 2-D fancy indexing: that releases the GIL on
+    every call, however small, and at each tick a busy recorder or live-view
+    thread would take it and keep the loop waiting (docs/decisions/0012).
+    """
+    out = np.zeros((volts.shape[0], n_inputs))
+    for row in range(volts.shape[0]):
+        for k in range(columns.shape[0]):
+            out[row, inputs[k]] = volts[row, columns[k]]
+    return out
+
+
 @dataclass(order=True)
 class _DeviceFault:
     time_s: float
@@ -130,8 +148,7 @@ class World:
         with self._lock:
             self._apply_device_faults(self.time_s + n_scans * scan_period_s)
             volts = self.plant.advance_sampled(n_scans, scan_period_s)
-        out = np.zeros((n_scans, self.n_inputs))
-        out[:, self._inputs] = volts[:, self._columns]
+        out = _wire_inputs(volts, self._columns, self._inputs, self.n_inputs)
         self._pace()
         return out
 
