@@ -105,12 +105,11 @@ def _backdrive_step(torque_nm: float, sign: int, params: ParameterSet) -> Step:
     travel = params["backdrive_travel"]
     duration = travel / params["backdrive_speed"]
     direction = "out" if sign > 0 else "back"
-    start, end = (0.0, travel) if sign > 0 else (travel, 0.0)
     return profile(
         f"backdrive {torque_nm:.3g} N*m {direction}",
         CYLINDER,
         HydraulicCommand(
-            "displacement", Ramp(start, end, duration), "backdrive_speed", absolute=False
+            "displacement", Ramp(0.0, sign * travel, duration), "backdrive_speed", absolute=False
         ),
         MotorCommand("torque", Hold(-sign * torque_nm, duration), "backdrive_torques"),
     )
