@@ -23,7 +23,7 @@ import numpy as np
 from rig.config import DAS16_330_MAX_AGGREGATE_RATE_HZ, StandConfig
 from rig.sequence import HydraulicCommand, MotorCommand, Plan, Step, StepKind
 from rig.units import convert
-from rig.waveforms import peak
+from rig.waveforms import JOIN_TOLERANCE, Jump, jumps, peak
 
 #: Relative margin allowed over a rating before it counts as exceeded (rounding of inputs).
 RATING_TOLERANCE = 1e-6
@@ -107,9 +107,11 @@ def check_plan(plan: Plan, stand: StandConfig, scan_rate_hz: float) -> PlanCheck
     _check_scan_rate(stand, scan_rate_hz, result)
     numbered = [(-1 - index, step) for index, step in enumerate(plan.preflight)]
     numbered += list(enumerate(plan.steps))
+    held: tuple[tuple[str, str], float] | None = None
     for index, step in numbered:
         before = len(result.violations), len(result.warnings)
         flow = _check_step(step, stand, result, plan.article)
+        held = _check_jumps(step, held, result)
         for violation in result.violations[before[0] :] + result.warnings[before[1] :]:
             object.__setattr__(violation, "step", step.name)
         result.rows.append(_row(index, step, flow))
@@ -170,6 +172,90 @@ def _check_step(step: Step, stand: StandConfig, result: PlanCheck, article: str)
                 )
             )
     return flow
+
+
+def _check_jumps(
+    step: Step, held: tuple[tuple[str, str], float] | None, result: PlanCheck
+) -> tuple[tuple[str, str], float] | None:
+    """Where a step's command changes in no time; returns the setpoint the step leaves held.
+
+    Between steps the load loop holds its last setpoint (`held`: cylinder
+    and mode, value), so an absolute command that starts elsewhere jumps,
+    and a relative one (added to the feedback) jumps unless it starts at
+    zero. A step that may end early (a level crossing) leaves the setpoint
+    unknown. A jump in force is a warning: the load rises only as fast as
+    the valve passes oil. A jump in displacement or motor position is a
+    violation: the cylinder or the drive would chase it flat out.
+    """
+    hydraulic, motor = step.hydraulic, step.motor
+    if hydraulic is not None and step.cylinder is not None:
+        waveform = hydraulic.waveform
+        key = (step.cylinder, hydraulic.mode)
+        start = waveform.sample(0.0)
+        origin: float | None = None
+        if not hydraulic.absolute:
+            origin = 0.0
+        elif held is not None and held[0] == key:
+            origin = held[1]
+        found = list(jumps(waveform))
+        if origin is not None and _differs(origin, start, waveform):
+            found.insert(0, Jump(0.0, origin, start))
+        start_note = (
+            "where the step before left the command"
+            if hydraulic.absolute
+            else "from where the load stands (the command is relative to it)"
+        )
+        for jump in found:
+            _report_jump(step, hydraulic.mode, hydraulic.parameter, jump, result, start_note)
+        ends_early = bool(step.end_on)
+        held = (
+            None
+            if ends_early or not hydraulic.absolute
+            else (key, waveform.sample(waveform.duration_s))
+        )
+    if motor is not None and motor.mode == "position":
+        for jump in jumps(motor.waveform):
+            _report_jump(step, "motor position", motor.parameter, jump, result)
+    return held
+
+
+def _differs(value: float, start: float, waveform: Any) -> bool:
+    low, high = waveform.extremes()
+    return abs(start - value) > JOIN_TOLERANCE * max(abs(low), abs(high), abs(value))
+
+
+def _report_jump(
+    step: Step,
+    loop: str,
+    parameter: str | None,
+    jump: Jump,
+    result: PlanCheck,
+    start_note: str = "",
+) -> None:
+    where = (
+        f"at {jump.time_s:.4g} s into the step"
+        if jump.time_s > 0
+        else f"at its start, {start_note}"
+    )
+    if loop == "force":
+        message = (
+            f"the force command jumps from {_lbf(jump.before)} to {_lbf(jump.after)} {where}:"
+            " the load follows only as fast as the valve passes oil (a ramp sets the rate)"
+        )
+        result.warnings.append(Violation(parameter or step.name, message))
+        return
+    if loop == "displacement":
+        change = f"from {_inches(jump.before)} to {_inches(jump.after)}"
+    else:
+        change = f"by {convert(jump.after - jump.before, 'rad', 'turn'):.3g} screw turns"
+    message = (
+        f"the {loop} command jumps {change} {where}: it would be chased at full speed;"
+        " join the two with a ramp"
+    )
+    if loop == "displacement" and step.settings.get("flow_limited_ok"):
+        result.warnings.append(Violation(parameter or step.name, message))
+    else:
+        result.violations.append(Violation(parameter or step.name, message))
 
 
 def _check_hydraulic(

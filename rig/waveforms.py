@@ -26,6 +26,9 @@ from rig.errors import RigInputError
 
 #: Samples per period used where extremes have no closed form.
 _DENSE_SAMPLES_PER_PERIOD = 400
+#: Parts of a sequence meet when their values differ by no more than this share of the
+#: sequence's largest magnitude (what a part's end is off by in floating point).
+JOIN_TOLERANCE = 1e-6
 
 
 class Waveform(Protocol):
@@ -439,7 +442,56 @@ class Sequence:
         return (min(lows), max(highs))
 
     def max_rate(self) -> float:
+        """The fastest rate inside the parts; where two parts do not meet, see `jumps()`."""
         return max(part.max_rate() for part in self.parts)
+
+    def jumps(self) -> tuple[Jump, ...]:
+        """Where the command changes in no time: between parts that do not meet, or inside one."""
+        low, high = self.extremes()
+        tolerance = JOIN_TOLERANCE * max(abs(low), abs(high))
+        found: list[Jump] = []
+        start_s = 0.0
+        for index, part in enumerate(self.parts):
+            found += [Jump(start_s + jump.time_s, jump.before, jump.after) for jump in jumps(part)]
+            start_s += part.duration_s
+            if index + 1 < len(self.parts):
+                before = part.sample(part.duration_s)
+                after = self.parts[index + 1].sample(0.0)
+                if abs(after - before) > tolerance:
+                    found.append(Jump(start_s, before, after))
+        return tuple(found)
+
+
+@dataclass(frozen=True)
+class Jump:
+    """A place where a command changes value in no time: at `time_s`, from `before` to `after`."""
+
+    time_s: float
+    before: float
+    after: float
+
+
+def jumps(waveform: Waveform) -> tuple[Jump, ...]:
+    """Every jump in `waveform`, times from its start; `max_rate()` leaves them out.
+
+    Only a sequence of parts can jump: every other waveform is continuous
+    (a trapezoid's edges and a profile's points have finite slopes).
+    """
+    if isinstance(waveform, Sequence):
+        return waveform.jumps()
+    if isinstance(waveform, Scaled):
+        factor = waveform.factor
+        return tuple(
+            Jump(jump.time_s, factor * jump.before, factor * jump.after)
+            for jump in jumps(waveform.source)
+        )
+    if isinstance(waveform, Window):
+        shifted = (
+            Jump(jump.time_s - waveform.start_s, jump.before, jump.after)
+            for jump in jumps(waveform.source)
+        )
+        return tuple(jump for jump in shifted if 0.0 < jump.time_s < waveform.duration_s)
+    return ()
 
 
 @dataclass(frozen=True)

@@ -3,14 +3,20 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
+from typing import Any
 
 import h5py
 import numpy as np
 import pytest
 
 from rig.cli import main
+from rig.config import load_stand
 from rig.planning import RunRequest, prepare
+from rig.preview import PlanCheck, Violation, check_plan
+from rig.sequence import HydraulicCommand, LevelCrossing, MotorCommand, Plan, Step, StepKind
+from rig.waveforms import Hold, Ramp, Sequence, Waveform
 
 EXPERIMENTS = [
     "transient",
@@ -160,3 +166,73 @@ def test_the_transient_ringing_ends_at_rest_so_its_hold_joins_without_a_step() -
         t_s = np.arange(0.0, waveform.duration_s, 1e-4)
         steps = np.abs(np.diff(waveform.value(t_s)))
         assert steps.max() <= 1.01 * waveform.max_rate() * 1e-4, step.name
+
+
+STAND = load_stand(Path(__file__).resolve().parents[2] / "configs" / "stand.toml")
+KIP_N = 4448.2216152605
+INCH_M = 0.0254
+
+
+def check_steps(*steps: Step) -> PlanCheck:
+    return check_plan(Plan("hand-made", steps), STAND, 2000.0)
+
+
+def load_step(name: str, mode: str, waveform: Waveform, **options: Any) -> Step:
+    absolute = options.pop("absolute", True)
+    command = HydraulicCommand(mode, waveform, absolute=absolute)  # type: ignore[arg-type]
+    return Step(name, StepKind.PROFILE, hydraulic=command, cylinder="large", **options)
+
+
+def jump_messages(found: list[Violation]) -> list[tuple[str | None, str]]:
+    return [(v.step, v.message) for v in found if "jumps" in v.message]
+
+
+def test_a_force_command_that_jumps_is_warned_about_not_refused() -> None:
+    check = check_steps(
+        load_step("load", "force", Sequence((Hold(0.0, 1.0), Hold(10 * KIP_N, 1.0))))
+    )
+    assert check.ok
+    [(step, message)] = jump_messages(check.warnings)
+    assert step == "load"
+    assert "from 0 lbf to 10 kip at 1 s into the step" in message
+
+
+def test_a_displacement_command_that_jumps_is_refused_unless_meant_to_be_flow_limited() -> None:
+    jumping = Sequence((Ramp(0.0, 0.5 * INCH_M, 1.0), Hold(-0.5 * INCH_M, 1.0)))
+    refused = check_steps(load_step("stroke", "displacement", jumping))
+    [(_, message)] = jump_messages(refused.violations)
+    assert "from 0.5 in to -0.5 in at 1 s into the step" in message
+    warned = check_steps(
+        load_step("stroke", "displacement", jumping, settings={"flow_limited_ok": True})
+    )
+    assert warned.ok and len(jump_messages(warned.warnings)) == 1
+
+
+def test_a_step_that_starts_away_from_the_setpoint_held_since_the_last_one_jumps() -> None:
+    up = load_step("up", "force", Ramp(0.0, 10 * KIP_N, 1.0))
+    gate_between = Step("look", StepKind.GATE, prompt="ok?")
+    check = check_steps(up, gate_between, load_step("hold", "force", Hold(5 * KIP_N, 1.0)))
+    [(step, message)] = jump_messages(check.warnings)
+    assert (
+        step == "hold"
+        and "from 10 kip to 5000 lbf at its start, where the step before left" in message
+    )
+    joined = check_steps(up, gate_between, load_step("hold", "force", Hold(10 * KIP_N, 1.0)))
+    assert jump_messages(joined.warnings) == []
+    # a step that may end early leaves the setpoint unknown: nothing to compare with
+    early = load_step(
+        "up", "force", Ramp(0.0, 10 * KIP_N, 1.0), end_on=(LevelCrossing("axial_load", 5e3),)
+    )
+    assert (
+        jump_messages(check_steps(early, load_step("hold", "force", Hold(0.0, 1.0))).warnings) == []
+    )
+
+
+def test_a_relative_command_must_start_at_zero_and_a_motor_position_may_not_jump() -> None:
+    away = load_step("back", "displacement", Ramp(INCH_M, 0.0, 5.0), absolute=False)
+    [(_, message)] = jump_messages(check_steps(away).violations)
+    assert "from 0 in to 1 in at its start, from where the load stands" in message
+    turns = Sequence((Hold(0.0, 1.0), Hold(2 * math.pi, 1.0)))
+    motor = Step("turn", StepKind.PROFILE, motor=MotorCommand("position", turns))
+    [(_, message)] = jump_messages(check_steps(motor).violations)
+    assert "motor position command jumps by 1 screw turns at 1 s" in message

@@ -14,15 +14,18 @@ from rig.errors import RigInputError
 from rig.waveforms import (
     DecayingOscillation,
     Hold,
+    Jump,
     Profile,
     Pulse,
     Ramp,
+    Scaled,
     Sequence,
     Sine,
     SineSweep,
     Trapezoid,
     Window,
     at,
+    jumps,
     load_profile,
     peak,
     split_profile_source,
@@ -82,6 +85,23 @@ def test_sequence_joins_parts() -> None:
     assert at(plan, 2.0) == pytest.approx(10.0)
     assert at(plan, 3.5) == pytest.approx(5.0)
     assert plan.extremes() == (0, 10)
+
+
+def test_a_sequence_whose_parts_meet_has_no_jump() -> None:
+    # the sine ends at 10 only to rounding (9.999999999999996)
+    joined = Sequence((Ramp(0, 10, 1.0), Sine(10, 5, 2.0, 3), Hold(10, 1.0)))
+    assert joined.jumps() == ()
+
+
+def test_jumps_are_found_where_parts_do_not_meet_and_left_out_of_the_rate() -> None:
+    inner = Sequence((Hold(0.0, 1.0), Hold(4.0, 1.0)))
+    outer = Sequence((Ramp(0.0, 2.0, 2.0), inner))
+    assert jumps(outer) == (Jump(2.0, 2.0, 0.0), Jump(3.0, 0.0, 4.0))
+    assert outer.max_rate() == pytest.approx(1.0)
+    assert jumps(Scaled(outer, -2.0)) == (Jump(2.0, -4.0, 0.0), Jump(3.0, 0.0, -8.0))
+    assert jumps(Window(outer, 2.5, 1.0)) == (Jump(0.5, 0.0, 4.0),)
+    assert jumps(Window(outer, 3.5, 0.5)) == ()
+    assert jumps(Trapezoid(0.0, 1.0, 1.0, 0.1, 3)) == ()
 
 
 def test_profile_from_csv(tmp_path: Path) -> None:
