@@ -67,7 +67,20 @@ class Pidf:
         self._derivative = 0.0
 
     def update(self, setpoint: float, feedback: float, setpoint_rate: float = 0.0) -> float:
-        """One step: the new output for this set-point and measurement."""
+        """One step: the new output for this set-point and measurement.
+
+        A set-point, measurement or rate that is not a finite number raises
+        ValueError and leaves the loop as it was: a NaN would pass the
+        output clamps and stay in the integrator for good. The runner then
+        makes the stand safe, with the valve at null.
+        """
+        if not (
+            math.isfinite(setpoint) and math.isfinite(feedback) and math.isfinite(setpoint_rate)
+        ):
+            raise ValueError(
+                f"control loop input is not a finite number: set-point {setpoint!r},"
+                f" measurement {feedback!r}, set-point rate {setpoint_rate!r}"
+            )
         gains = self.gains
         error = setpoint - feedback
         if self._last_feedback is not None:

@@ -77,3 +77,18 @@ def test_rate_limiter_reaches_target_in_bounded_time() -> None:
         limiter.toward(0.0)
         steps += 1
     assert steps == 500
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+@pytest.mark.parametrize("which", ["setpoint", "feedback", "setpoint_rate"])
+def test_a_non_finite_input_is_refused_and_leaves_the_loop_as_it_was(
+    which: str, bad: float
+) -> None:
+    controller = Pidf(gains(kp=2.0, ki=5.0), DT_S)
+    controller.update(1.0, 0.0)
+    before = controller.update(1.0, 0.0)
+    inputs = {"setpoint": 1.0, "feedback": 0.0, "setpoint_rate": 0.0, which: bad}
+    with pytest.raises(ValueError, match="not a finite number"):
+        controller.update(**inputs)
+    # the integrator was not poisoned: the next good step carries on from `before`
+    assert controller.update(1.0, 0.0) == pytest.approx(before + 5.0 * 1.0 * DT_S)
