@@ -86,7 +86,10 @@ class Cia402Params:
     `eds_path` is the drive's EDS; `cycle_period_s` the SYNC period the master
     keeps (written to 0x1006); `response_timeout_s` how long `sync()` waits for
     the TPDOs before reporting the drive silent; `heartbeat_period_s` the
-    drive's heartbeat (0x1017, 0 = off). `encoder_increments_per_rev` (0x608F,
+    drive's heartbeat (0x1017, 0 = off); `abort_connection_option` what the
+    drive does when it loses the master (0x6007: 0 nothing, 1 fault, 2
+    disable voltage, 3 quick stop; None leaves the drive's own setting).
+    `encoder_increments_per_rev` (0x608F,
     counts per motor revolution) and `max_torque_per_mille` (0x6072) are
     written when given, otherwise the drive's values are used.
     """
@@ -96,6 +99,7 @@ class Cia402Params:
     cycle_period_s: float = 1e-3
     response_timeout_s: float = 0.02
     heartbeat_period_s: float = 0.1
+    abort_connection_option: int | None = 3
     sdo_timeout_s: float = 0.3
     encoder_increments_per_rev: int | None = None
     max_torque_per_mille: int | None = None
@@ -239,6 +243,8 @@ class Cia402Driver:
         sdo, params = self.node.sdo, self.params
         sdo[0x1006].raw = round(params.cycle_period_s * 1e6)
         sdo[0x1017].raw = round(params.heartbeat_period_s * 1000)
+        if params.abort_connection_option is not None:
+            sdo[0x6007].raw = params.abort_connection_option
         if params.encoder_increments_per_rev is not None:
             sdo[0x608F][1].raw = params.encoder_increments_per_rev
             sdo[0x608F][2].raw = 1

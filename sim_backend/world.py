@@ -79,6 +79,10 @@ class FaultableDrive(Protocol):
 
     def set_silent(self, silent: bool) -> None: ...
 
+    def link_loss_detection_s(self) -> float: ...
+
+    def lose_link(self) -> None: ...
+
 
 class FaultableConditioner(Protocol):
     """What the world needs of a conditioner twin to silence it."""
@@ -296,11 +300,21 @@ class World:
             "drive-fault": lambda: (
                 self._drive_twin.inject_fault(DRIVE_FAULT_CODE) if self._drive_twin else None
             ),
-            "can-silence": lambda: self._drive_twin.set_silent(True) if self._drive_twin else None,
+            "can-silence": lambda: self._silence_drive(fault.time_s),
+            "drive-link-lost": lambda: self._drive_twin.lose_link() if self._drive_twin else None,
             "conditioner-silence": self._silence_conditioners,
             "tick-overrun": lambda: setattr(self, "tick_overrun_s", fault.value or 0.005),
         }
         actions[fault.kind]()
+
+    def _silence_drive(self, time_s: float) -> None:
+        """The drive drops off the bus; it notices the lost master a few SYNC periods later."""
+        if self._drive_twin is None:
+            return
+        self._drive_twin.set_silent(True)
+        noticed_s = time_s + self._drive_twin.link_loss_detection_s()
+        self._faults.append(_DeviceFault(noticed_s, "drive-link-lost"))
+        self._faults.sort()
 
     def _silence_conditioners(self) -> None:
         first = next(iter(self._conditioners.values()), None)

@@ -16,7 +16,10 @@ that this module adds what a drive's firmware does:
   the motor by the fault reaction option code (0x605E), ends in FAULT; a
   fault reset (controlword bit 7 rising) clears it and sends the EMCY
   "error reset";
-- `silent`: the drive stops answering anything (the can-silence fault).
+- `silent`: the drive stops answering anything (the can-silence fault);
+  `lose_link` is the drive noticing it has lost the master (no SYNC for
+  `SYNC_LOSS_CYCLES` cycles) and reacting by its abort connection option
+  code (0x6007): nothing, a fault, disable voltage, or a quick stop.
 
 At each SYNC the twin, in this order: advances its actuator by the
 communication cycle period 0x1006 (only when it keeps its own time, i.e.
@@ -148,6 +151,7 @@ _PDO_MAPPING = (range(0x1600, 0x1800), range(0x1A00, 0x1C00))
 _PARAMETERS = frozenset(
     {
         0x1006,
+        0x6007,
         0x605A,
         0x605E,
         0x6067,
@@ -163,6 +167,10 @@ _PARAMETERS = frozenset(
         0x2010,
     }
 )
+#: SYNC periods without a SYNC after which the drive reacts to the lost master (0x6007).
+SYNC_LOSS_CYCLES = 3
+#: EMCY code of a fault the lost master causes (0x6007 = 1): CiA 301 "communication".
+LINK_LOSS_FAULT_CODE = 0x8100
 _ABORT_NOT_MAPPABLE = 0x06040041
 _ABORT_PDO_TOO_LONG = 0x06040042
 _ABORT_VALUE_RANGE = 0x06090030
@@ -313,6 +321,31 @@ class Cia402DriveTwin:
             if not self.silent:
                 self.node.emcy.send(error_code, register)
             self._fault_reaction()
+            self._command_actuator()
+
+    def link_loss_detection_s(self) -> float:
+        """How long after its last SYNC the drive notices it has lost the master."""
+        with self.lock:
+            return SYNC_LOSS_CYCLES * self._scales().cycle_period_s
+
+    def lose_link(self) -> None:
+        """React to the lost master by the abort connection option code (0x6007).
+
+        0 does nothing; 1 is a fault (its reaction by 0x605E); 2 disables the
+        voltage, so the motor coasts; 3 is a quick stop (0x6085's deceleration).
+        """
+        with self.lock:
+            option = self._parameter(0x6007)
+            if option == 1:
+                self.inject_fault(LINK_LOSS_FAULT_CODE)
+                return
+            command = {2: Command.DISABLE_VOLTAGE, 3: Command.QUICK_STOP}.get(int(option))
+            step = TRANSITIONS.get((self.state, command)) if command is not None else None
+            if step is None:
+                return
+            self._enter(*step)
+            if self.state is State.QUICK_STOP_ACTIVE and self._parameter(0x605A) == 0:
+                self._enter(State.SWITCH_ON_DISABLED, 12)
             self._command_actuator()
 
     @property

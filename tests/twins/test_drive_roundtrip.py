@@ -243,3 +243,44 @@ def test_halt_ramps_down_and_holds_without_leaving_operation_enabled(stand: Stan
     assert stand.motor.commands[-1].mode is DriveMode.QUICK_STOP
     driver.halt(False)
     assert driver.run_until(lambda f: f.speed_rad_s > 39.0, 2000).state == "OPERATION ENABLED"
+
+
+#: What a drive that has lost its master does, by abort connection option code (0x6007).
+LINK_LOSS_REACTIONS = [
+    (0, State.OPERATION_ENABLED, DriveMode.VELOCITY),
+    (1, State.FAULT_REACTION_ACTIVE, DriveMode.QUICK_STOP),  # by its fault reaction, 0x605E = 2
+    (2, State.SWITCH_ON_DISABLED, DriveMode.DISABLED),
+    (3, State.QUICK_STOP_ACTIVE, DriveMode.QUICK_STOP),
+]
+
+
+@pytest.mark.parametrize(("option", "state", "motor_mode"), LINK_LOSS_REACTIONS)
+def test_a_drive_that_loses_its_master_reacts_by_its_abort_connection_option(
+    option: int, state: State, motor_mode: DriveMode
+) -> None:
+    stand = Stand()
+    try:
+        stand.driver.close()
+        stand.driver = Cia402Driver(
+            stand.master_bus,
+            Cia402Params(eds_path=DEFAULT_EDS, sdo_timeout_s=2.0, abort_connection_option=option),
+        )
+        stand.driver.start()
+        assert stand.twin.node.sdo[0x6007].raw == option  # the driver set it up
+        driver = stand.driver
+        driver.set_mode(OperatingMode.CYCLIC_SYNCHRONOUS_VELOCITY)
+        driver.enable()
+        driver.set_velocity_rad_s(30.0)
+        driver.run_until(lambda f: f.speed_rad_s > 29.0, 2000)
+        stand.twin.set_silent(True)
+        assert stand.twin.link_loss_detection_s() == pytest.approx(3e-3)  # three 1 ms SYNCs
+        stand.twin.lose_link()
+        assert stand.twin.state is state
+        assert stand.motor.commands[-1].mode is motor_mode
+        if option == 1:
+            assert stand.twin.node.sdo[0x603F].raw == 0x8100  # CiA 301: communication
+        for _ in range(2000):  # no master any more: the motor is on its own
+            stand.motor.advance(1e-3)
+        assert (abs(stand.motor.speed_rad_s) < 0.1) == (option in {1, 3})
+    finally:
+        stand.close()
