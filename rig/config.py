@@ -527,13 +527,23 @@ class Dda06Device(_Model):
     transport: Transports
 
 
+#: Abort connection option codes (0x6007) by the name the stand config gives them.
+LOST_MASTER_REACTIONS = {"none": 0, "fault": 1, "disable": 2, "quick-stop": 3}
+
+
 class Cia402Device(_Model):
-    """A motor drive speaking CANopen CiA 402."""
+    """A motor drive speaking CANopen CiA 402.
+
+    `lost_master_reaction` is what the drive does by itself when it stops
+    hearing the controller (0x6007, written at start-up); "keep" leaves the
+    drive's own setting, for a drive without the object.
+    """
 
     kind: Literal["cia402"]
     node_id: int = Field(ge=1, le=127)
     eds: str
     transport: Transports
+    lost_master_reaction: Literal["quick-stop", "disable", "fault", "none", "keep"] = "quick-stop"
 
 
 class ConditionerDevice(_Model):

@@ -7,7 +7,13 @@ import math
 from drivers.das16_330 import Das16Params
 from drivers.dda06 import Dda06Params
 from drivers.drive402 import Cia402Params
-from rig.config import Cia402Device, Das16Device, Dda06Device, StandConfig
+from rig.config import (
+    LOST_MASTER_REACTIONS,
+    Cia402Device,
+    Das16Device,
+    Dda06Device,
+    StandConfig,
+)
 
 #: How long a SYNC may wait for its TPDOs before the drive counts as silent.
 DRIVE_RESPONSE_TIMEOUT_S = 0.02
@@ -68,6 +74,7 @@ def cia402(stand: StandConfig) -> tuple[str, Cia402Device, Cia402Params]:
         response_timeout_s=DRIVE_RESPONSE_TIMEOUT_S,
         encoder_increments_per_rev=round(counts_per_motor_rev),
         max_torque_per_mille=math.floor(1000 * peak / rated),
+        abort_connection_option=LOST_MASTER_REACTIONS.get(device.lost_master_reaction),
     )
     return name, device, params
 

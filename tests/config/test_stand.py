@@ -9,6 +9,7 @@ from pathlib import Path
 import pydantic
 import pytest
 
+from rig.backends.common import cia402
 from rig.cli import main
 from rig.config import StandConfig, load_stand
 from rig.units import QuantityError, parse_quantity
@@ -95,3 +96,20 @@ def test_parse_quantity(text: str, unit: str, expected: float) -> None:
 def test_parse_quantity_rejects(text: str) -> None:
     with pytest.raises(QuantityError):
         parse_quantity(text, "N")
+
+
+@pytest.mark.parametrize(
+    ("reaction", "option"),
+    [("quick-stop", 3), ("disable", 2), ("fault", 1), ("none", 0), ("keep", None)],
+)
+def test_the_drive_s_lost_master_reaction_becomes_its_abort_connection_option(
+    reaction: str, option: int | None, tmp_path: Path
+) -> None:
+    text = STAND.read_text().replace(
+        'lost_master_reaction = "quick-stop"', f'lost_master_reaction = "{reaction}"'
+    )
+    config = tmp_path / "stand.toml"
+    config.write_text(text)
+    (tmp_path / "eds").symlink_to(STAND.parent / "eds")
+    _, _, params = cia402(load_stand(config))
+    assert params.abort_connection_option == option
