@@ -2,8 +2,9 @@
 
 Start-up (`start`) runs over SDO: check the node answers and is a CiA 402
 device, enter PRE-OPERATIONAL, set the communication cycle period (0x1006),
-heartbeat (0x1017) and optionally the encoder resolution (0x608F) and torque
-limit (0x6072), write this driver's PDO mapping, then go OPERATIONAL:
+heartbeat (0x1017), the reaction to a lost master (0x6007, unless told to
+keep the drive's own) and optionally the encoder resolution (0x608F) and
+torque limit (0x6072), write this driver's PDO mapping, then go OPERATIONAL:
 
 | PDO | objects | bytes |
 |---|---|---|

@@ -107,11 +107,11 @@ def check_plan(plan: Plan, stand: StandConfig, scan_rate_hz: float) -> PlanCheck
     _check_scan_rate(stand, scan_rate_hz, result)
     numbered = [(-1 - index, step) for index, step in enumerate(plan.preflight)]
     numbered += list(enumerate(plan.steps))
-    held: tuple[tuple[str, str], float] | None = None
+    held = _HeldCommands()
     for index, step in numbered:
         before = len(result.violations), len(result.warnings)
         flow = _check_step(step, stand, result, plan.article)
-        held = _check_jumps(step, held, result)
+        _check_jumps(step, held, result)
         for violation in result.violations[before[0] :] + result.warnings[before[1] :]:
             object.__setattr__(violation, "step", step.name)
         result.rows.append(_row(index, step, flow))
@@ -174,82 +174,95 @@ def _check_step(step: Step, stand: StandConfig, result: PlanCheck, article: str)
     return flow
 
 
-def _check_jumps(
-    step: Step, held: tuple[tuple[str, str], float] | None, result: PlanCheck
-) -> tuple[tuple[str, str], float] | None:
-    """Where a step's command changes in no time; returns the setpoint the step leaves held.
+@dataclass
+class _HeldCommands:
+    """What the loops hold between steps, as far as the plan alone tells.
 
-    Between steps the load loop holds its last setpoint (`held`: cylinder
-    and mode, value), so an absolute command that starts elsewhere jumps,
-    and a relative one (added to the feedback) jumps unless it starts at
-    zero. A step that may end early (a level crossing) leaves the setpoint
-    unknown. A jump in force is a warning: the load rises only as fast as
-    the valve passes oil. A jump in displacement or motor position is a
-    violation: the cylinder or the drive would chase it flat out.
+    `load` is the load loop's set-point (cylinder and mode, value). `motor`
+    is the motor's position target as an offset from the angle at arming;
+    at arming the motor stands there. None is unknown: a step that may end
+    early, a relative step, a mode the motor moved in.
     """
+
+    load: tuple[tuple[str, str], float] | None = None
+    motor: float | None = 0.0
+
+
+def _check_jumps(step: Step, held: _HeldCommands, result: PlanCheck) -> None:
+    """Where a step's command changes in no time; updates `held` to what the step leaves.
+
+    The runner holds the load set-point and the motor's position target
+    between steps. So an absolute command that starts away from what is
+    held jumps, and a relative one (added to where the load or the motor
+    stands) jumps unless it starts at zero. A jump in force is a warning:
+    the load rises only as fast as the valve passes oil. A jump in
+    displacement or motor position is a violation: the cylinder or the
+    drive would chase it flat out.
+    """
+    ends_early = bool(step.end_on)
     hydraulic, motor = step.hydraulic, step.motor
     if hydraulic is not None and step.cylinder is not None:
-        waveform = hydraulic.waveform
         key = (step.cylinder, hydraulic.mode)
-        start = waveform.sample(0.0)
         origin: float | None = None
         if not hydraulic.absolute:
             origin = 0.0
-        elif held is not None and held[0] == key:
-            origin = held[1]
-        found = list(jumps(waveform))
-        if origin is not None and _differs(origin, start, waveform):
+        elif held.load is not None and held.load[0] == key:
+            origin = held.load[1]
+        for jump in _jumps_from(hydraulic.waveform, origin):
+            _report_jump(
+                step, hydraulic.mode, hydraulic.parameter, jump, result, hydraulic.absolute
+            )
+        end = hydraulic.waveform.sample(hydraulic.waveform.duration_s)
+        held.load = None if ends_early or not hydraulic.absolute else (key, end)
+    if motor is None:
+        return
+    if motor.mode != "position":
+        held.motor = None
+        return
+    origin = 0.0 if motor.relative else held.motor
+    for jump in _jumps_from(motor.waveform, origin):
+        _report_jump(step, "motor position", motor.parameter, jump, result, not motor.relative)
+    end = motor.waveform.sample(motor.waveform.duration_s)
+    held.motor = None if ends_early or motor.relative else end
+
+
+def _jumps_from(waveform: Any, origin: float | None) -> list[Jump]:
+    """The jumps inside `waveform`, and one at its start if it starts away from `origin`."""
+    found = list(jumps(waveform))
+    start = waveform.sample(0.0)
+    if origin is not None:
+        low, high = waveform.extremes()
+        if abs(start - origin) > JOIN_TOLERANCE * max(abs(low), abs(high), abs(origin)):
             found.insert(0, Jump(0.0, origin, start))
-        start_note = (
-            "where the step before left the command"
-            if hydraulic.absolute
-            else "from where the load stands (the command is relative to it)"
-        )
-        for jump in found:
-            _report_jump(step, hydraulic.mode, hydraulic.parameter, jump, result, start_note)
-        ends_early = bool(step.end_on)
-        held = (
-            None
-            if ends_early or not hydraulic.absolute
-            else (key, waveform.sample(waveform.duration_s))
-        )
-    if motor is not None and motor.mode == "position":
-        for jump in jumps(motor.waveform):
-            _report_jump(step, "motor position", motor.parameter, jump, result)
-    return held
-
-
-def _differs(value: float, start: float, waveform: Any) -> bool:
-    low, high = waveform.extremes()
-    return abs(start - value) > JOIN_TOLERANCE * max(abs(low), abs(high), abs(value))
+    return found
 
 
 def _report_jump(
-    step: Step,
-    loop: str,
-    parameter: str | None,
-    jump: Jump,
-    result: PlanCheck,
-    start_note: str = "",
+    step: Step, loop: str, parameter: str | None, jump: Jump, result: PlanCheck, absolute: bool
 ) -> None:
-    where = (
-        f"at {jump.time_s:.4g} s into the step"
-        if jump.time_s > 0
-        else f"at its start, {start_note}"
+    """One jump as a warning (force) or a violation (displacement, motor position)."""
+    if jump.time_s > 0:
+        where = f"at {jump.time_s:.4g} s into the step"
+    elif absolute:
+        where = "at its start, away from where the step before left the command"
+    else:
+        where = "at its start: the command is added to where the axis stands, so it must start at 0"
+    formats = {"force": _lbf, "displacement": _inches, "motor position": _screw_revolutions}
+    show = formats[loop]
+    change = (
+        f"from {show(jump.before)} to {show(jump.after)}"
+        if absolute and loop != "motor position"
+        else f"by {show(jump.after - jump.before)}"
     )
     if loop == "force":
         message = (
-            f"the force command jumps from {_lbf(jump.before)} to {_lbf(jump.after)} {where}:"
-            " the load follows only as fast as the valve passes oil (a ramp sets the rate)"
+            f"the force command jumps {change} {where}: the load follows only as fast as the"
+            " valve passes oil (a ramp sets the rate)"
         )
         result.warnings.append(Violation(parameter or step.name, message))
         return
-    if loop == "displacement":
-        change = f"from {_inches(jump.before)} to {_inches(jump.after)}"
-    else:
-        change = f"by {convert(jump.after - jump.before, 'rad', 'turn'):.3g} screw turns"
     message = (
-        f"the {loop} command jumps {change} {where}: it would be chased at full speed;"
+        f"the {loop} command jumps {change} {where}; it would be chased at full speed:"
         " join the two with a ramp"
     )
     if loop == "displacement" and step.settings.get("flow_limited_ok"):
@@ -581,6 +594,10 @@ def _inches(length_m: float) -> str:
 
 def _gal_min(flow_m3_s: float) -> str:
     return f"{convert(flow_m3_s, 'm^3/s', 'gal/min'):.3g} gal/min"
+
+
+def _screw_revolutions(angle_rad: float) -> str:
+    return f"{convert(angle_rad, 'rad', 'turn'):.3g} rev of the screw"
 
 
 def _psi(pressure_pa: float) -> str:

@@ -449,14 +449,15 @@ class Sequence:
         """Where the command changes in no time: between parts that do not meet, or inside one."""
         low, high = self.extremes()
         tolerance = JOIN_TOLERANCE * max(abs(low), abs(high))
+        played = [part for part in self.parts if part.duration_s > 0]  # `sample` skips the rest
         found: list[Jump] = []
         start_s = 0.0
-        for index, part in enumerate(self.parts):
+        for index, part in enumerate(played):
             found += [Jump(start_s + jump.time_s, jump.before, jump.after) for jump in jumps(part)]
             start_s += part.duration_s
-            if index + 1 < len(self.parts):
+            if index + 1 < len(played):
                 before = part.sample(part.duration_s)
-                after = self.parts[index + 1].sample(0.0)
+                after = played[index + 1].sample(0.0)
                 if abs(after - before) > tolerance:
                     found.append(Jump(start_s, before, after))
         return tuple(found)
@@ -490,7 +491,7 @@ def jumps(waveform: Waveform) -> tuple[Jump, ...]:
             Jump(jump.time_s - waveform.start_s, jump.before, jump.after)
             for jump in jumps(waveform.source)
         )
-        return tuple(jump for jump in shifted if 0.0 < jump.time_s < waveform.duration_s)
+        return tuple(jump for jump in shifted if 0.0 < jump.time_s <= waveform.duration_s)
     return ()
 
 

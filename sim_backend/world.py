@@ -83,6 +83,8 @@ class FaultableDrive(Protocol):
 
     def lose_link(self) -> None: ...
 
+    def run_unattended(self) -> None: ...
+
 
 class FaultableConditioner(Protocol):
     """What the world needs of a conditioner twin to silence it."""
@@ -126,11 +128,16 @@ class World:
             dtype=np.intp,
         )
         self._inputs = np.array(list(wiring.analog_inputs), dtype=np.intp)
+        if np.any((self._inputs < 0) | (self._inputs >= self.n_inputs)):
+            raise ValueError(
+                f"analog inputs {list(wiring.analog_inputs)} beyond 0..{self.n_inputs - 1}"
+            )
         self._port_latches = {"A": 0, "B": 0, "C": 0}
         self._estop_open = False
         self._gate_open = False
         self._faults: list[_DeviceFault] = []
         self._drive_twin: FaultableDrive | None = None
+        self._drive_unattended = False
         self._conditioners: dict[str, FaultableConditioner] = {}
         self.tick_overrun_s = 0.0
         self._realtime = realtime
@@ -153,6 +160,7 @@ class World:
             self._apply_device_faults(self.time_s + n_scans * scan_period_s)
             volts = self.plant.advance_sampled(n_scans, scan_period_s)
         out = _wire_inputs(volts, self._columns, self._inputs, self.n_inputs)
+        self._drive_on_its_own()
         self._pace()
         return out
 
@@ -161,7 +169,13 @@ class World:
         with self._lock:
             self._apply_device_faults(self.time_s + duration_s)
             self.plant.advance(duration_s)
+        self._drive_on_its_own()
         self._pace()
+
+    def _drive_on_its_own(self) -> None:
+        """A drive cut off from its master still finishes its own reaction as time passes."""
+        if self._drive_unattended and self._drive_twin is not None:
+            self._drive_twin.run_unattended()
 
     def pace_realtime(self, on: bool) -> None:
         """Hold simulated time to the wall clock while `on` (a run waiting for its operator).
@@ -301,7 +315,7 @@ class World:
                 self._drive_twin.inject_fault(DRIVE_FAULT_CODE) if self._drive_twin else None
             ),
             "can-silence": lambda: self._silence_drive(fault.time_s),
-            "drive-link-lost": lambda: self._drive_twin.lose_link() if self._drive_twin else None,
+            "drive-link-lost": self._drive_loses_master,
             "conditioner-silence": self._silence_conditioners,
             "tick-overrun": lambda: setattr(self, "tick_overrun_s", fault.value or 0.005),
         }
@@ -315,6 +329,11 @@ class World:
         noticed_s = time_s + self._drive_twin.link_loss_detection_s()
         self._faults.append(_DeviceFault(noticed_s, "drive-link-lost"))
         self._faults.sort()
+
+    def _drive_loses_master(self) -> None:
+        if self._drive_twin is not None:
+            self._drive_twin.lose_link()
+            self._drive_unattended = True
 
     def _silence_conditioners(self) -> None:
         first = next(iter(self._conditioners.values()), None)

@@ -314,7 +314,7 @@ class Cia402DriveTwin:
         with self.lock:
             if self.state in (State.FAULT_REACTION_ACTIVE, State.FAULT):
                 return
-            register = 0x01 | {0x2: 0x02, 0x3: 0x04, 0x4: 0x08}.get(error_code >> 12, 0)
+            register = 0x01 | {0x2: 0x02, 0x3: 0x04, 0x4: 0x08, 0x8: 0x10}.get(error_code >> 12, 0)
             self._values[0x603F] = error_code
             self._values[0x1001] = register
             self._enter(State.FAULT_REACTION_ACTIVE, 13)
@@ -333,8 +333,11 @@ class Cia402DriveTwin:
 
         0 does nothing; 1 is a fault (its reaction by 0x605E); 2 disables the
         voltage, so the motor coasts; 3 is a quick stop (0x6085's deceleration).
+        A drive that was not OPERATIONAL or never had a SYNC has no master to lose.
         """
         with self.lock:
+            if self.node.nmt.state != "OPERATIONAL" or self._sync_count == 0:
+                return
             option = self._parameter(0x6007)
             if option == 1:
                 self.inject_fault(LINK_LOSS_FAULT_CODE)
@@ -347,6 +350,20 @@ class Cia402DriveTwin:
             if self.state is State.QUICK_STOP_ACTIVE and self._parameter(0x605A) == 0:
                 self._enter(State.SWITCH_ON_DISABLED, 12)
             self._command_actuator()
+
+    def run_unattended(self) -> None:
+        """With no SYNC coming, take the transitions a drive takes by itself.
+
+        A quick stop or fault reaction that has brought the motor to rest
+        ends (SWITCH ON DISABLED or FAULT, by 0x605A) as it would at a SYNC.
+        """
+        with self.lock:
+            if self.state not in (State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE):
+                return
+            before = self.state
+            self._step_automatic(self.actuator.state())
+            if self.state is not before:
+                self._command_actuator()
 
     @property
     def nmt_state(self) -> str:

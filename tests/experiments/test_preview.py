@@ -16,7 +16,7 @@ from rig.config import load_stand
 from rig.planning import RunRequest, prepare
 from rig.preview import PlanCheck, Violation, check_plan
 from rig.sequence import HydraulicCommand, LevelCrossing, MotorCommand, Plan, Step, StepKind
-from rig.waveforms import Hold, Ramp, Sequence, Waveform
+from rig.waveforms import Hold, Ramp, Sequence, Waveform, Window
 
 EXPERIMENTS = [
     "transient",
@@ -215,7 +215,7 @@ def test_a_step_that_starts_away_from_the_setpoint_held_since_the_last_one_jumps
     [(step, message)] = jump_messages(check.warnings)
     assert (
         step == "hold"
-        and "from 10 kip to 5000 lbf at its start, where the step before left" in message
+        and "from 10 kip to 5000 lbf at its start, away from where the step before left" in message
     )
     joined = check_steps(up, gate_between, load_step("hold", "force", Hold(10 * KIP_N, 1.0)))
     assert jump_messages(joined.warnings) == []
@@ -231,8 +231,42 @@ def test_a_step_that_starts_away_from_the_setpoint_held_since_the_last_one_jumps
 def test_a_relative_command_must_start_at_zero_and_a_motor_position_may_not_jump() -> None:
     away = load_step("back", "displacement", Ramp(INCH_M, 0.0, 5.0), absolute=False)
     [(_, message)] = jump_messages(check_steps(away).violations)
-    assert "from 0 in to 1 in at its start, from where the load stands" in message
+    assert "by 1 in at its start: the command is added to where the axis stands" in message
     turns = Sequence((Hold(0.0, 1.0), Hold(2 * math.pi, 1.0)))
     motor = Step("turn", StepKind.PROFILE, motor=MotorCommand("position", turns))
     [(_, message)] = jump_messages(check_steps(motor).violations)
-    assert "motor position command jumps by 1 screw turns at 1 s" in message
+    assert "motor position command jumps by 1 rev of the screw at 1 s" in message
+
+
+def motor_step(name: str, waveform: Waveform, relative: bool = True) -> Step:
+    command = MotorCommand("position", waveform, relative=relative)
+    return Step(name, StepKind.PROFILE, motor=command)
+
+
+def test_a_motor_position_step_must_start_where_the_motor_target_stands() -> None:
+    turn = 2 * math.pi
+    # relative: from where the motor stands, so it must start at 0
+    [(step, _)] = jump_messages(check_steps(motor_step("back", Ramp(turn, 0.0, 1.0))).violations)
+    assert step == "back"
+    # absolute (from the angle at arming): the first must start at 0, the next where it left off
+    out = motor_step("out", Ramp(0.0, turn, 1.0), relative=False)
+    home = motor_step("home", Ramp(turn, 0.0, 1.0), relative=False)
+    assert jump_messages(check_steps(out, home).violations) == []
+    [(step, message)] = jump_messages(check_steps(home).violations)
+    assert step == "home" and "by 1 rev of the screw at its start" in message
+    # a velocity step moves the motor by an amount the plan does not fix: nothing to compare
+    spin = Step("spin", StepKind.PROFILE, motor=MotorCommand("velocity", Hold(1.0, 1.0)))
+    assert jump_messages(check_steps(spin, home).violations) == []
+
+
+def test_a_part_that_lasts_no_time_is_never_played_and_makes_no_jump() -> None:
+    blip = Sequence((Ramp(0.0, INCH_M, 1.0), Hold(3 * INCH_M, 0.0), Ramp(INCH_M, 0.0, 1.0)))
+    assert jump_messages(check_steps(load_step("stroke", "displacement", blip)).violations) == []
+
+
+def test_a_jump_at_the_end_of_one_window_is_reported_once_in_that_window() -> None:
+    source = Sequence((Hold(0.0, 1.0), Hold(INCH_M, 1.0)))
+    first = load_step("first", "displacement", Window(source, 0.0, 1.0))
+    second = load_step("second", "displacement", Window(source, 1.0, 1.0))
+    [(step, message)] = jump_messages(check_steps(first, second).violations)
+    assert step == "first" and "from 0 in to 1 in at 1 s into the step" in message

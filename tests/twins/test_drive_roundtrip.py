@@ -245,18 +245,21 @@ def test_halt_ramps_down_and_holds_without_leaving_operation_enabled(stand: Stan
     assert driver.run_until(lambda f: f.speed_rad_s > 39.0, 2000).state == "OPERATION ENABLED"
 
 
-#: What a drive that has lost its master does, by abort connection option code (0x6007).
+#: What a drive that has lost its master does, by abort connection option code (0x6007):
+#: the state it enters, the motor command, and the state once the motor is at rest.
 LINK_LOSS_REACTIONS = [
-    (0, State.OPERATION_ENABLED, DriveMode.VELOCITY),
-    (1, State.FAULT_REACTION_ACTIVE, DriveMode.QUICK_STOP),  # by its fault reaction, 0x605E = 2
-    (2, State.SWITCH_ON_DISABLED, DriveMode.DISABLED),
-    (3, State.QUICK_STOP_ACTIVE, DriveMode.QUICK_STOP),
+    (0, State.OPERATION_ENABLED, DriveMode.VELOCITY, State.OPERATION_ENABLED),
+    # by its fault reaction, 0x605E = 2 (ramp down)
+    (1, State.FAULT_REACTION_ACTIVE, DriveMode.QUICK_STOP, State.FAULT),
+    (2, State.SWITCH_ON_DISABLED, DriveMode.DISABLED, State.SWITCH_ON_DISABLED),
+    # 0x605A = 2: ramp down, then switch on disabled
+    (3, State.QUICK_STOP_ACTIVE, DriveMode.QUICK_STOP, State.SWITCH_ON_DISABLED),
 ]
 
 
-@pytest.mark.parametrize(("option", "state", "motor_mode"), LINK_LOSS_REACTIONS)
+@pytest.mark.parametrize(("option", "state", "motor_mode", "at_rest"), LINK_LOSS_REACTIONS)
 def test_a_drive_that_loses_its_master_reacts_by_its_abort_connection_option(
-    option: int, state: State, motor_mode: DriveMode
+    option: int, state: State, motor_mode: DriveMode, at_rest: State
 ) -> None:
     stand = Stand()
     try:
@@ -266,7 +269,8 @@ def test_a_drive_that_loses_its_master_reacts_by_its_abort_connection_option(
             Cia402Params(eds_path=DEFAULT_EDS, sdo_timeout_s=2.0, abort_connection_option=option),
         )
         stand.driver.start()
-        assert stand.twin.node.sdo[0x6007].raw == option  # the driver set it up
+        dictionary = stand.twin.node.sdo
+        assert dictionary[0x6007].raw == option  # type: ignore[union-attr]  # set up by the driver
         driver = stand.driver
         driver.set_mode(OperatingMode.CYCLIC_SYNCHRONOUS_VELOCITY)
         driver.enable()
@@ -277,10 +281,19 @@ def test_a_drive_that_loses_its_master_reacts_by_its_abort_connection_option(
         stand.twin.lose_link()
         assert stand.twin.state is state
         assert stand.motor.commands[-1].mode is motor_mode
-        if option == 1:
-            assert stand.twin.node.sdo[0x603F].raw == 0x8100  # CiA 301: communication
-        for _ in range(2000):  # no master any more: the motor is on its own
+        for _ in range(2000):  # no master any more: the motor and the drive are on their own
             stand.motor.advance(1e-3)
+            stand.twin.run_unattended()
         assert (abs(stand.motor.speed_rad_s) < 0.1) == (option in {1, 3})
+        assert stand.twin.state is at_rest
+        if option == 1:  # CiA 301: communication, and the error register's communication bit
+            assert dictionary[0x603F].raw == 0x8100  # type: ignore[union-attr]
+            assert dictionary[0x1001].raw == 0x11  # type: ignore[union-attr]
     finally:
         stand.close()
+
+
+def test_a_drive_that_never_had_a_sync_has_no_master_to_lose(stand: Stand) -> None:
+    stand.twin.set_silent(True)
+    stand.twin.lose_link()  # option 3 (the driver's default), but no SYNC has come yet
+    assert stand.twin.state is State.SWITCH_ON_DISABLED

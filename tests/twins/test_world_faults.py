@@ -34,6 +34,9 @@ class DriveTwinDouble:
     def lose_link(self) -> None:
         self.calls.append(("link lost", self.world.time_s))
 
+    def run_unattended(self) -> None:
+        self.calls.append(("on its own", self.world.time_s))
+
 
 def test_a_silenced_drive_notices_its_lost_master_after_its_detection_time() -> None:
     stand = load_stand(STAND)
@@ -43,8 +46,10 @@ def test_a_silenced_drive_notices_its_lost_master_after_its_detection_time() -> 
     world.schedule_fault(0.0105, "can-silence", None, None)
     while world.time_s < 0.02:
         world.acquire(1, 5e-4)
-    (silenced, silenced_at), (noticed, noticed_at) = twin.calls
+    (silenced, silenced_at), (noticed, noticed_at), *after = twin.calls
     assert silenced == "silent True" and noticed == "link lost"
+    # from then on the drive finishes its reaction by itself, scan by scan
+    assert [call for call, _ in after] == ["on its own"] * round((0.02 - 0.0130) / 5e-4)
     # each is applied as the 0.5 ms scan that reaches its time (0.0105 s, 0.0135 s) begins
     assert silenced_at == pytest.approx(0.0100, abs=1e-9)
     assert noticed_at == pytest.approx(0.0130, abs=1e-9)
