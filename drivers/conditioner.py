@@ -41,7 +41,7 @@ from drivers.errors import (
     ParameterError,
 )
 from drivers.sensors import ShuntCalResult, evaluate_shunt_calibration
-from drivers.transports.serial_line import SerialLine
+from drivers.transports.serial_line import SerialLine, read_line
 
 CHECKSUM_RETRY_CODE = "E1"
 _MAX_LINE_BYTES = 256
@@ -188,10 +188,10 @@ class ConditionerDriver:
         for _ in range(self.params.retries + 1):
             self.line.reset_input_buffer()
             self.line.write(frame(body))
-            raw = self.line.readline()
+            raw = read_line(self.line, _MAX_LINE_BYTES)
             if not raw:
                 continue
-            reply = unframe(raw[:_MAX_LINE_BYTES])
+            reply = unframe(raw)
             if reply is None:
                 damaged.append(repr(raw[:40]))
                 continue

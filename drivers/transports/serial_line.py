@@ -18,13 +18,38 @@ class SerialLine(Protocol):
 
     timeout: float | None
 
+    @property
+    def in_waiting(self) -> int: ...
+
     def write(self, data: bytes) -> int | None: ...
 
-    def readline(self) -> bytes: ...
+    def read(self, size: int = 1) -> bytes: ...
 
     def reset_input_buffer(self) -> None: ...
 
     def close(self) -> None: ...
+
+
+def read_line(line: SerialLine, limit: int) -> bytes:
+    """One line up to and including its newline, or what came before the line timed out.
+
+    Reads whatever has arrived in one call, where pyserial's `readline` makes
+    one system call per byte. A reply that is already there then costs a
+    read or two instead of one per character. In a process where the
+    control loop shares the interpreter, each of those calls hands the lock
+    over. Bytes after the newline are dropped (a request gets one reply
+    line), and so is anything past `limit` bytes without a newline.
+    """
+    received = bytearray()
+    while len(received) < limit:
+        chunk = line.read(max(1, min(line.in_waiting, limit - len(received))))
+        if not chunk:
+            break
+        received += chunk
+        end = received.find(b"\n")
+        if end >= 0:
+            return bytes(received[: end + 1])
+    return bytes(received)
 
 
 def open_serial_line(port: str, baudrate: int = 9600, timeout_s: float = 0.2) -> serial.SerialBase:

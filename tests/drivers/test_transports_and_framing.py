@@ -6,6 +6,7 @@ import pytest
 
 from drivers.conditioner import crc8, frame, unframe
 from drivers.transports import open_can_bus, open_port_io, open_serial_line
+from drivers.transports.serial_line import read_line
 
 
 def test_crc8_check_value() -> None:
@@ -25,6 +26,21 @@ def test_serial_line_opens_any_pyserial_url() -> None:
     line = open_serial_line("loop://", 9600, timeout_s=0.05)
     line.write(frame("ID"))
     assert unframe(line.readline()) == "ID"
+    line.close()
+
+
+def test_read_line_takes_one_line_in_a_read_or_two_and_gives_up_at_the_timeout() -> None:
+    line = open_serial_line("loop://", 9600, timeout_s=0.05)
+    calls = []
+    read = line.read
+    line.read = lambda size=1: calls.append(size) or read(size)  # type: ignore[method-assign]
+    line.write(frame("ID") + frame("GAIN 1"))
+    assert unframe(read_line(line, 256)) == "ID"
+    assert len(calls) == 1  # the whole reply was waiting: one read, not one per byte
+    line.write(b"$NO NEWLINE")  # the second line went with the first read
+    assert read_line(line, 256) == b"$NO NEWLINE"
+    line.write(b"x" * 40)
+    assert read_line(line, 16) == b"x" * 16
     line.close()
 
 
