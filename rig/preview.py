@@ -10,6 +10,10 @@ A force command also asks for flow: the load path gives way and the oil in
 the loaded chamber compresses as the force rises. Where that flow is more
 than the servo valve can pass at the pressure drop left to it, the step is
 not refused but warned about: the force will fall short of its command.
+
+A command that jumps (changes in no time, inside a step or from what the
+loop holds since the step before) is warned about in force and refused in
+displacement or motor position.
 """
 
 from __future__ import annotations
