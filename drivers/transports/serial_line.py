@@ -37,8 +37,9 @@ def read_line(line: SerialLine, limit: int) -> bytes:
     one system call per byte. A reply that is already there then costs a
     read or two instead of one per character. In a process where the
     control loop shares the interpreter, each of those calls hands the lock
-    over. Bytes after the newline are dropped (a request gets one reply
-    line), and so is anything past `limit` bytes without a newline.
+    over. Bytes read past the newline are dropped (a request gets one reply
+    line). At most `limit` bytes are read: a longer line comes back cut
+    there, without its newline, and the rest stays unread.
     """
     received = bytearray()
     while len(received) < limit:
