@@ -4,7 +4,15 @@ Start-up (`start`) runs over SDO: check the node answers and is a CiA 402
 device, enter PRE-OPERATIONAL, set the communication cycle period (0x1006),
 heartbeat (0x1017), the reaction to a lost master (0x6007, unless told to
 keep the drive's own) and optionally the encoder resolution (0x608F) and
-torque limit (0x6072), write this driver's PDO mapping, then go OPERATIONAL:
+torque limit (0x6072), write this driver's PDO mapping, then go OPERATIONAL.
+
+While its power stage may be on, from `enable()` to `disable()`, the drive
+watches this controller's heartbeat (0x1016): the driver sends it from
+`sync()`, four times per timeout, so a controller that stops cycling (a hung
+loop, a dead process, a pulled cable) is a lost master to the drive, which
+reacts by 0x6007 without waiting for anything from this side.
+
+The cyclic PDOs:
 
 | PDO | objects | bytes |
 |---|---|---|
@@ -31,6 +39,7 @@ asked for with `request_state`, using the canopen library's CiA 402 tables
 from __future__ import annotations
 
 import collections
+import contextlib
 import math
 import struct
 import threading
@@ -50,6 +59,10 @@ from drivers.transports.can_bus import attach_network
 
 PROFILE_402 = 0x0192
 TWO_PI = 2.0 * math.pi
+#: The longest consumer heartbeat time 0x1016 holds (16 bits of ms).
+MAX_HEARTBEAT_TIME_S = 65.535
+#: The NMT state byte of the controller's heartbeat.
+HEARTBEAT_OPERATIONAL = 0x05
 
 #: This driver's PDO mapping: PDO number -> mapped objects, in order.
 TPDO_OBJECTS: dict[int, tuple[int, ...]] = {
@@ -89,7 +102,11 @@ class Cia402Params:
     the TPDOs before reporting the drive silent; `heartbeat_period_s` the
     drive's heartbeat (0x1017, 0 = off); `abort_connection_option` what the
     drive does when it loses the master (0x6007: 0 nothing, 1 fault, 2
-    disable voltage, 3 quick stop; None leaves the drive's own setting).
+    disable voltage, 3 quick stop; None leaves the drive's own setting);
+    `controller_heartbeat_timeout_s` how long the drive may go without the
+    heartbeat this controller sends as node `controller_node_id` before it
+    reacts so (0x1016; 0 leaves the drive not watching, for a drive without
+    the object).
     `encoder_increments_per_rev` (0x608F,
     counts per motor revolution) and `max_torque_per_mille` (0x6072) are
     written when given, otherwise the drive's values are used.
@@ -101,6 +118,8 @@ class Cia402Params:
     response_timeout_s: float = 0.02
     heartbeat_period_s: float = 0.1
     abort_connection_option: int | None = 3
+    controller_node_id: int = 127
+    controller_heartbeat_timeout_s: float = 0.1
     sdo_timeout_s: float = 0.3
     encoder_increments_per_rev: int | None = None
     max_torque_per_mille: int | None = None
@@ -159,6 +178,19 @@ class Cia402Driver:
             )
         if not Path(params.eds_path).is_file():
             raise ParameterError("eds_path", f"no EDS file at {params.eds_path}")
+        if not 1 <= params.controller_node_id <= 127 or params.controller_node_id == params.node_id:
+            raise ParameterError(
+                "controller_node_id",
+                f"expected a node ID in 1..127 other than the drive's {params.node_id},"
+                f" got {params.controller_node_id}",
+            )
+        timeout_s = params.controller_heartbeat_timeout_s
+        if timeout_s != 0 and not 2 * params.cycle_period_s <= timeout_s <= MAX_HEARTBEAT_TIME_S:
+            raise ParameterError(
+                "controller_heartbeat_timeout_s",
+                f"expected 0 (not watched) or {2 * params.cycle_period_s * 1e3:g} ms"
+                f" (two cycles) to {MAX_HEARTBEAT_TIME_S:g} s, got {timeout_s:g} s",
+            )
         self.bus = bus
         self.params = params
         self.name = name
@@ -169,6 +201,14 @@ class Cia402Driver:
         self._detach: Callable[[], None] | None = None
         self._direct: dict[int, Callable[[can.Message], None]] = {}
         self._sync_message = can.Message(arbitration_id=0x80, data=b"", is_extended_id=False)
+        self._heartbeat_message = can.Message(
+            arbitration_id=0x700 + params.controller_node_id,
+            data=bytes([HEARTBEAT_OPERATIONAL]),
+            is_extended_id=False,
+        )
+        self._heartbeat_every = max(1, round(timeout_s / 4 / params.cycle_period_s))
+        self._cycles_to_heartbeat = 0
+        self._watched = False
         self._rpdo_messages: tuple[can.Message, ...] = ()
         self._state_names: dict[int, str] = {}
         self._arrival = threading.Condition()
@@ -209,6 +249,7 @@ class Cia402Driver:
         if self._detach is None:  # start() may be retried after a drive that did not answer
             self._detach = attach_network(self.network, self.bus, self._direct)
             self.node.emcy.add_callback(self._on_emcy)
+        self._watched = False
         try:
             device_type = self.node.sdo[0x1000].raw
         except SdoCommunicationError:
@@ -302,6 +343,10 @@ class Cia402Driver:
         """Send SYNC and return this cycle's TPDO data; `DeviceSilentError` if it does not come."""
         with self._arrival:
             self._fresh = 0
+        if self._watched:
+            self._cycles_to_heartbeat -= 1
+            if self._cycles_to_heartbeat <= 0:
+                self._send_heartbeat()
         with self.network.send_lock:
             self.bus.send(self._sync_message)
         if self._fresh != self._all_tpdos:
@@ -412,7 +457,11 @@ class Cia402Driver:
         )
 
     def enable(self, max_cycles: int = 20) -> DriveFeedback:
-        """Bring the drive to OPERATION ENABLED; `DriveFaultError` if it is in FAULT."""
+        """Bring the drive to OPERATION ENABLED; `DriveFaultError` if it is in FAULT.
+
+        First the drive is told to watch this controller's heartbeat (0x1016).
+        """
+        self._watch_controller(True)
         self.request_state("OPERATION ENABLED")
         feedback = self.run_until(lambda f: f.state in ("OPERATION ENABLED", "FAULT"), max_cycles)
         if feedback.state == "FAULT":
@@ -424,11 +473,37 @@ class Cia402Driver:
         return feedback
 
     def disable(self, max_cycles: int = 20) -> DriveFeedback:
-        """Bring the drive to SWITCH ON DISABLED (power stage off)."""
+        """Bring the drive to SWITCH ON DISABLED (power stage off), then stop its heartbeat watch.
+
+        A drive that does not take the end of the watch is left watching: with
+        its power stage off, its reaction to the missing heartbeat moves nothing.
+        """
         self.request_state("SWITCH ON DISABLED")
-        return self.run_until(lambda f: f.state in ("SWITCH ON DISABLED", "FAULT"), max_cycles)
+        feedback = self.run_until(lambda f: f.state in ("SWITCH ON DISABLED", "FAULT"), max_cycles)
+        with contextlib.suppress(SdoCommunicationError, SdoAbortedError):
+            self._watch_controller(False)
+        return feedback
 
     # --- internals -------------------------------------------------------------------------
+
+    def _watch_controller(self, on: bool) -> None:
+        """Start (with a first heartbeat) or end the drive's watch on this controller (0x1016)."""
+        params = self.params
+        if params.controller_heartbeat_timeout_s == 0:
+            return
+        self._watched = False
+        setting = (params.controller_node_id << 16) | round(
+            params.controller_heartbeat_timeout_s * 1000
+        )
+        self.node.sdo[0x1016][1].raw = setting if on else 0
+        if on:
+            self._send_heartbeat()
+            self._watched = True
+
+    def _send_heartbeat(self) -> None:
+        with self.network.send_lock:
+            self.bus.send(self._heartbeat_message)
+        self._cycles_to_heartbeat = self._heartbeat_every
 
     def _next_controlword(self) -> int:
         """This cycle's controlword: one transition towards the requested state, plus mode bits."""

@@ -129,6 +129,7 @@ FlowNonNeg = Annotated[float, BeforeValidator(_quantity("m^3/s", "0.3 gal/min", 
 Volume = Annotated[float, BeforeValidator(_quantity("m^3", "10 in^3", "positive"))]
 Power = Annotated[float, BeforeValidator(_quantity("W", "40 hp", "positive"))]
 Duration = Annotated[float, BeforeValidator(_quantity("s", "0.3 s", "positive"))]
+DurationNonNeg = Annotated[float, BeforeValidator(_quantity("s", "100 ms", "non-negative"))]
 Frequency = Annotated[float, BeforeValidator(_quantity("Hz", "1 kHz", "positive"))]
 Current = Annotated[float, BeforeValidator(_quantity("A", "15 mA", "positive"))]
 Voltage = Annotated[float, BeforeValidator(_quantity("V", "10 V", "positive"))]
@@ -527,6 +528,8 @@ class Dda06Device(_Model):
     transport: Transports
 
 
+#: The longest consumer heartbeat time a CANopen drive holds (0x1016 keeps 16 bits of ms).
+MAX_HEARTBEAT_TIME_S = 65.535
 #: Abort connection option codes (0x6007) by the name the stand config gives them.
 LOST_MASTER_REACTIONS = {"none": 0, "fault": 1, "disable": 2, "quick-stop": 3}
 
@@ -536,7 +539,11 @@ class Cia402Device(_Model):
 
     `lost_master_reaction` is what the drive does by itself when it stops
     hearing the controller (0x6007, written at start-up); "keep" leaves the
-    drive's own setting, for a drive without the object.
+    drive's own setting, for a drive without the object. While its power
+    stage may be on, the drive watches the heartbeat the controller sends as
+    node `controller_node_id`, and reacts so when none comes for
+    `lost_master_timeout_s` (0x1016); 0 s leaves it unwatched, for a drive
+    without the object.
     """
 
     kind: Literal["cia402"]
@@ -544,6 +551,8 @@ class Cia402Device(_Model):
     eds: str
     transport: Transports
     lost_master_reaction: Literal["quick-stop", "disable", "fault", "none", "keep"] = "quick-stop"
+    lost_master_timeout_s: DurationNonNeg = Field(0.1, alias="lost_master_timeout")
+    controller_node_id: int = Field(127, ge=1, le=127)
 
 
 class ConditionerDevice(_Model):
@@ -1181,6 +1190,26 @@ def _check_devices(config: StandConfig, add: Callable[[str, str], None]) -> None
             eds = (config.base_dir / device.eds).resolve()
             if not eds.is_file():
                 add(f"devices.{name}.eds", f"no EDS file at {eds}")
+            if device.controller_node_id == device.node_id:
+                add(
+                    f"devices.{name}.controller_node_id",
+                    f"the controller needs a node ID of its own, not the drive's {device.node_id}",
+                )
+            _check_lost_master_timeout(config, name, device, add)
+
+
+def _check_lost_master_timeout(
+    config: StandConfig, name: str, device: Cia402Device, add: Callable[[str, str], None]
+) -> None:
+    """0 s, or from two CAN cycles (the heartbeat goes out once a cycle at most) to 65.535 s."""
+    timeout_s = device.lost_master_timeout_s
+    shortest_s = 2.0 / config.acquisition.can_cycle_rate_hz
+    if timeout_s != 0 and not shortest_s <= timeout_s <= MAX_HEARTBEAT_TIME_S:
+        add(
+            f"devices.{name}.lost_master_timeout",
+            f"expected 0 s (not watched) or {shortest_s * 1e3:g} ms (two CAN cycles)"
+            f" to {MAX_HEARTBEAT_TIME_S:g} s, got {timeout_s * 1e3:g} ms",
+        )
 
 
 def _check_channels(config: StandConfig, add: Callable[[str, str], None]) -> None:

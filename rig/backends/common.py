@@ -75,6 +75,8 @@ def cia402(stand: StandConfig) -> tuple[str, Cia402Device, Cia402Params]:
         encoder_increments_per_rev=round(counts_per_motor_rev),
         max_torque_per_mille=math.floor(1000 * peak / rated),
         abort_connection_option=LOST_MASTER_REACTIONS.get(device.lost_master_reaction),
+        controller_node_id=device.controller_node_id,
+        controller_heartbeat_timeout_s=device.lost_master_timeout_s,
     )
     return name, device, params
 

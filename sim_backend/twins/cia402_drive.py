@@ -19,7 +19,12 @@ that this module adds what a drive's firmware does:
 - `silent`: the drive stops answering anything (the can-silence fault);
   `lose_link` is the drive noticing it has lost the master (no SYNC for
   `SYNC_LOSS_CYCLES` cycles) and reacting by its abort connection option
-  code (0x6007): nothing, a fault, disable voltage, or a quick stop.
+  code (0x6007): nothing, a fault, disable voltage, or a quick stop;
+- a consumer heartbeat (0x1016 sub-index 1: producer node ID, time in ms):
+  once the producer's first heartbeat has arrived, a SYNC that finds none
+  for longer than the time sends EMCY 0x8130 and reacts by 0x6007 as for a
+  lost SYNC. The twin times it by the SYNC clock, the only clock it has;
+  with no SYNC at all the lost-SYNC reaction above comes first.
 
 At each SYNC the twin, in this order: advances its actuator by the
 communication cycle period 0x1006 (only when it keeps its own time, i.e.
@@ -171,6 +176,10 @@ _PARAMETERS = frozenset(
 SYNC_LOSS_CYCLES = 3
 #: EMCY code of a fault the lost master causes (0x6007 = 1): CiA 301 "communication".
 LINK_LOSS_FAULT_CODE = 0x8100
+#: EMCY code of a consumer heartbeat that timed out: CiA 301 "life guard or heartbeat error".
+HEARTBEAT_LOSS_CODE = 0x8130
+#: Error register bits of a communication error: generic (0x01) and communication (0x10).
+_COMMUNICATION_ERROR_REGISTER = 0x11
 _ABORT_NOT_MAPPABLE = 0x06040041
 _ABORT_PDO_TOO_LONG = 0x06040042
 _ABORT_VALUE_RANGE = 0x06090030
@@ -270,6 +279,8 @@ class Cia402DriveTwin:
         self._gate = _FrameGate(self)
         self._notifier: can.Notifier | None = None
         self._heartbeat_paused = False
+        self._consumed_heartbeat: tuple[int, int] | None = None
+        self._heartbeat_age_us: int | None = None
         self._reset_values()
 
     # --- life cycle --------------------------------------------------------------------
@@ -338,9 +349,14 @@ class Cia402DriveTwin:
         with self.lock:
             if self.node.nmt.state != "OPERATIONAL" or self._sync_count == 0:
                 return
+            self._react_to_lost_master(LINK_LOSS_FAULT_CODE)
+
+    def _react_to_lost_master(self, fault_code: int) -> None:
+        """The abort connection option (0x6007); a fault raises `fault_code`."""
+        with self.lock:
             option = self._parameter(0x6007)
             if option == 1:
-                self.inject_fault(LINK_LOSS_FAULT_CODE)
+                self.inject_fault(fault_code)
                 return
             command = {2: Command.DISABLE_VOLTAGE, 3: Command.QUICK_STOP}.get(int(option))
             step = TRANSITIONS.get((self.state, command)) if command is not None else None
@@ -384,6 +400,8 @@ class Cia402DriveTwin:
         self._latched.clear()
         measured = self.actuator.state()
         self._on_controlword()
+        if self._heartbeat_age_us is not None:
+            self._age_heartbeat()
         self._step_automatic(measured)
         self._command_actuator()
         self._sample(measured)
@@ -413,6 +431,7 @@ class Cia402DriveTwin:
         if target not in (0, self.node_id):
             return
         if command in (0x81, 0x82):
+            self._consume_heartbeat(0)
             if command == 0x81:
                 self.node.data_store.clear()
             else:
@@ -430,6 +449,9 @@ class Cia402DriveTwin:
         return None
 
     def _on_write(self, index: int, subindex: int, od: ODVariable, data: bytes) -> None:
+        if index == 0x1016 and subindex == 1:
+            self._consume_heartbeat(_integer(od.decode_raw(data)))
+            return
         if index in self._values and subindex == 0:
             self._values[index] = _integer(od.decode_raw(data))
             if index == 0x6060:
@@ -563,6 +585,7 @@ class Cia402DriveTwin:
     def _boot(self) -> None:
         """Power-on or NMT reset: boot-up message, PRE-OPERATIONAL, SWITCH ON DISABLED."""
         self.node.nmt.stop_heartbeat()
+        self._consume_heartbeat(0)
         self._reset_values()
         self._forget_parameters()
         self._pdos_stale = True
@@ -638,6 +661,35 @@ class Cia402DriveTwin:
         if state is State.OPERATION_ENABLED and transition == 4:
             self._set_point_rad = self.actuator.state().angle_rad
         self._values[0x6041] = self._statusword(None)
+
+    # --- consumer heartbeat --------------------------------------------------------------
+
+    def _consume_heartbeat(self, setting: int) -> None:
+        """Watch the producer that 0x1016 sub-index 1 names (bits 16-22), for its time in ms."""
+        if self._consumed_heartbeat is not None:
+            self.direct.pop(0x700 + self._consumed_heartbeat[0], None)
+        producer, time_ms = (setting >> 16) & 0x7F, setting & 0xFFFF
+        self._heartbeat_age_us = None
+        if producer == 0 or time_ms == 0:
+            self._consumed_heartbeat = None
+            return
+        self._consumed_heartbeat = (producer, time_ms * 1000)
+        self.direct[0x700 + producer] = self._on_master_heartbeat
+
+    def _on_master_heartbeat(self, msg: can.Message) -> None:
+        self._heartbeat_age_us = 0
+
+    def _age_heartbeat(self) -> None:
+        """One SYNC period (0x1006, µs) without the heartbeat; past its time, the master is lost."""
+        assert self._heartbeat_age_us is not None and self._consumed_heartbeat is not None
+        self._heartbeat_age_us += int(self._parameter(0x1006))
+        if self._heartbeat_age_us <= self._consumed_heartbeat[1]:
+            return
+        self._heartbeat_age_us = None
+        if self._parameter(0x6007) != 1:
+            self._values[0x1001] = _COMMUNICATION_ERROR_REGISTER
+            self.node.emcy.send(HEARTBEAT_LOSS_CODE, _COMMUNICATION_ERROR_REGISTER)
+        self._react_to_lost_master(HEARTBEAT_LOSS_CODE)
 
     # --- actuator ------------------------------------------------------------------------
 

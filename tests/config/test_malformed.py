@@ -105,6 +105,26 @@ CASES: list[tuple[str, Mutation, str]] = [
     ("cylinder-coding-shared", _set("cylinders.small.coding", 1), "cylinders"),
     ("input-range-not-offered", _set("devices.daq1.input_range", "±7 V"), "input_range"),
     ("node-id-out-of-range", _set("devices.drive.node_id", 200), "devices.drive.node_id"),
+    (
+        "controller-takes-the-drives-node-id",
+        _set("devices.drive.controller_node_id", 1),
+        "devices.drive.controller_node_id: the controller needs a node ID of its own",
+    ),
+    (
+        "lost-master-timeout-under-two-cycles",
+        _set("devices.drive.lost_master_timeout", "1 ms"),
+        "devices.drive.lost_master_timeout: expected 0 s (not watched) or 2 ms",
+    ),
+    (
+        "lost-master-timeout-beyond-16-bits",
+        _set("devices.drive.lost_master_timeout", "70 s"),
+        "to 65.535 s, got 70000 ms",
+    ),
+    (
+        "lost-master-timeout-negative",
+        _set("devices.drive.lost_master_timeout", "-5 ms"),
+        "devices.drive.lost_master_timeout",
+    ),
 ]
 
 

@@ -9,6 +9,7 @@ from pathlib import Path
 import pydantic
 import pytest
 
+from drivers.drive402 import Cia402Params
 from rig.backends.common import cia402
 from rig.cli import main
 from rig.config import StandConfig, load_stand
@@ -98,6 +99,17 @@ def test_parse_quantity_rejects(text: str) -> None:
         parse_quantity(text, "N")
 
 
+def _drive_params(tmp_path: Path, line: str, replacement: str) -> Cia402Params:
+    """The drive's parameters from the stand config with one line of it replaced."""
+    text = STAND.read_text()
+    assert line in text
+    config = tmp_path / "stand.toml"
+    config.write_text(text.replace(line, replacement))
+    (tmp_path / "eds").symlink_to(STAND.parent / "eds")
+    _, _, params = cia402(load_stand(config))
+    return params
+
+
 @pytest.mark.parametrize(
     ("reaction", "option"),
     [("quick-stop", 3), ("disable", 2), ("fault", 1), ("none", 0), ("keep", None)],
@@ -105,11 +117,16 @@ def test_parse_quantity_rejects(text: str) -> None:
 def test_the_drive_s_lost_master_reaction_becomes_its_abort_connection_option(
     reaction: str, option: int | None, tmp_path: Path
 ) -> None:
-    text = STAND.read_text().replace(
-        'lost_master_reaction = "quick-stop"', f'lost_master_reaction = "{reaction}"'
-    )
-    config = tmp_path / "stand.toml"
-    config.write_text(text)
-    (tmp_path / "eds").symlink_to(STAND.parent / "eds")
-    _, _, params = cia402(load_stand(config))
+    line = 'lost_master_reaction = "quick-stop"'
+    params = _drive_params(tmp_path, line, f'lost_master_reaction = "{reaction}"')
     assert params.abort_connection_option == option
+
+
+@pytest.mark.parametrize(("timeout", "seconds"), [("100 ms", 0.1), ("0.25 s", 0.25), ("0 s", 0.0)])
+def test_the_drive_s_lost_master_timeout_becomes_its_consumer_heartbeat_time(
+    timeout: str, seconds: float, tmp_path: Path
+) -> None:
+    line = 'lost_master_timeout = "100 ms"'
+    params = _drive_params(tmp_path, line, f'lost_master_timeout = "{timeout}"')
+    assert params.controller_heartbeat_timeout_s == pytest.approx(seconds)
+    assert params.controller_node_id == 127

@@ -5,13 +5,14 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Iterator
+from typing import Any
 
 import can
 import canopen
 import pytest
 
 from drivers.drive402 import Cia402Driver, Cia402Params, OperatingMode
-from drivers.errors import DeviceProtocolError, DeviceSilentError, DriveFaultError
+from drivers.errors import DeviceProtocolError, DeviceSilentError, DriveFaultError, ParameterError
 from sim_backend import Cia402DriveTwin, start_drive_twin
 from sim_backend.ports import DriveMode
 from sim_backend.twins.cia402_drive import DEFAULT_EDS, State
@@ -25,8 +26,11 @@ COUNTS_PER_RAD = 20_000 / (2 * math.pi)
 class Stand:
     """A driver, a twin and the motor behind it, on one in-process channel."""
 
-    def __init__(self, interface: str = "inprocess", response_timeout_s: float = 2.0) -> None:
+    def __init__(
+        self, interface: str = "inprocess", response_timeout_s: float = 2.0, **params: Any
+    ) -> None:
         channel = f"drive-test-{next(_channels)}"
+        self.channel = channel
         if interface == "inprocess":
             self.master_bus: can.BusABC = InProcessBus(channel)
             self.drive_bus: can.BusABC = InProcessBus(channel)
@@ -38,7 +42,10 @@ class Stand:
         self.driver = Cia402Driver(
             self.master_bus,
             Cia402Params(
-                eds_path=DEFAULT_EDS, response_timeout_s=response_timeout_s, sdo_timeout_s=2.0
+                eds_path=DEFAULT_EDS,
+                response_timeout_s=response_timeout_s,
+                sdo_timeout_s=2.0,
+                **params,
             ),
         )
         self.driver.start()
@@ -297,3 +304,91 @@ def test_a_drive_that_never_had_a_sync_has_no_master_to_lose(stand: Stand) -> No
     stand.twin.set_silent(True)
     stand.twin.lose_link()  # option 3 (the driver's default), but no SYNC has come yet
     assert stand.twin.state is State.SWITCH_ON_DISABLED
+
+
+class _Frames(can.Listener):
+    """The arbitration IDs of every frame on the channel."""
+
+    def __init__(self) -> None:
+        self.ids: list[int] = []
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self.ids.append(msg.arbitration_id)
+
+
+def test_the_drive_watches_the_controllers_heartbeat_while_its_power_stage_may_be_on() -> None:
+    stand = Stand()
+    sniffer = InProcessBus(stand.channel)
+    frames = _Frames()
+    sniffer.add_listener(frames)
+    try:
+        consumer = stand.twin.node.sdo[0x1016][1]  # type: ignore[index]
+        driver = stand.driver
+        assert consumer.raw == 0  # started, not enabled: nothing to watch for yet
+        driver.set_mode(OperatingMode.CYCLIC_SYNCHRONOUS_VELOCITY)
+        driver.enable()
+        assert consumer.raw == (127 << 16) | 100  # controller node 127, 100 ms
+        frames.ids.clear()
+        for _ in range(500):  # five timeouts' worth of cycles
+            driver.cycle()
+        assert frames.ids.count(0x77F) == 20  # one heartbeat every 25 cycles: 4 per timeout
+        assert stand.twin.state is State.OPERATION_ENABLED
+        driver.disable()
+        assert consumer.raw == 0
+        frames.ids.clear()
+        for _ in range(300):
+            feedback = driver.cycle()
+            assert not feedback.emcy
+        assert 0x77F not in frames.ids
+        assert stand.twin.state is State.SWITCH_ON_DISABLED
+    finally:
+        sniffer.shutdown()
+        stand.close()
+
+
+@pytest.mark.parametrize(
+    ("option", "state"), [(1, State.FAULT_REACTION_ACTIVE), (3, State.QUICK_STOP_ACTIVE)]
+)
+def test_a_drive_whose_controller_heartbeat_stops_reacts_by_its_abort_connection_option(
+    option: int, state: State
+) -> None:
+    stand = Stand(abort_connection_option=option, controller_heartbeat_timeout_s=0)
+    heartbeat = can.Message(arbitration_id=0x77E, data=b"\x05", is_extended_id=False)
+    try:
+        driver = stand.driver
+        driver.set_mode(OperatingMode.CYCLIC_SYNCHRONOUS_VELOCITY)
+        driver.enable()
+        driver.set_velocity_rad_s(30.0)
+        driver.run_until(lambda f: f.speed_rad_s > 29.0, 2000)
+        driver.node.sdo[0x1016][1].raw = (0x7E << 16) | 10  # node 0x7E, 10 ms: ten 1 ms SYNCs
+        for _ in range(50):
+            driver.cycle()  # no heartbeat yet: the watch has not begun
+        stand.master_bus.send(can.Message(arbitration_id=0x77D, data=b"\x05"))  # not watched
+        assert stand.twin.state is State.OPERATION_ENABLED
+        stand.master_bus.send(heartbeat)
+        for _ in range(10):
+            assert driver.cycle().state == "OPERATION ENABLED"
+        late = driver.cycle()  # the eleventh SYNC finds the heartbeat 11 ms old
+        assert stand.twin.state is state  # the motor is being stopped
+        assert stand.motor.commands[-1].mode is DriveMode.QUICK_STOP
+        assert [record.code for record in late.emcy] == [0x8130]
+        dictionary = stand.twin.node.sdo
+        assert dictionary[0x1001].raw == 0x11  # type: ignore[union-attr]  # communication
+        if option == 1:
+            assert dictionary[0x603F].raw == 0x8130  # type: ignore[union-attr]
+    finally:
+        stand.close()
+
+
+@pytest.mark.parametrize(
+    ("params", "field"),
+    [
+        ({"controller_node_id": 1}, "controller_node_id"),  # the drive's own
+        ({"controller_node_id": 128}, "controller_node_id"),
+        ({"controller_heartbeat_timeout_s": 1.5e-3}, "controller_heartbeat_timeout_s"),
+        ({"controller_heartbeat_timeout_s": 70.0}, "controller_heartbeat_timeout_s"),
+    ],
+)
+def test_a_heartbeat_the_drive_cannot_watch_is_refused(params: dict[str, Any], field: str) -> None:
+    with pytest.raises(ParameterError, match=field):
+        Cia402Driver(InProcessBus("unused"), Cia402Params(eds_path=DEFAULT_EDS, **params))
