@@ -225,6 +225,8 @@ class Cia402Driver:
         self._rpdo2 = struct.Struct("<")
         self._cycle = 0
         self._new_emcy: collections.deque[EmcyRecord] = collections.deque()
+        #: Every emergency message received since construction, oldest first.
+        self.emergencies: list[EmcyRecord] = []
         self._target_state = "SWITCH ON DISABLED"
         self._reset_requested = False
         self._controlword = 0
@@ -610,7 +612,9 @@ class Cia402Driver:
         return name
 
     def _on_emcy(self, entry: EmcyError) -> None:
-        self._new_emcy.append(EmcyRecord(entry.code, entry.register, entry.get_desc()))
+        record = EmcyRecord(entry.code, entry.register, entry.get_desc())
+        self.emergencies.append(record)
+        self._new_emcy.append(record)
 
 
 def _struct_code(entry: object) -> str:

@@ -23,7 +23,7 @@ import traceback
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import partial
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 
@@ -355,7 +355,8 @@ class Runner:
         self._destructive_confirmed = False
         self._acquiring = False
         self._blind = False
-        self._drive_lost = False
+        #: Why the drive ended the run: it went silent, or it faulted and still answers.
+        self._drive_lost: Literal["silent", "faulted"] | None = None
         self._ticks = 0
         self._scan_rate_hz = options.scan_rate_hz
         self._scans_per_tick = 1
@@ -456,6 +457,7 @@ class Runner:
         """Run the whole plan; always ends with the stand safe."""
         status, cause, interlock = "completed", "plan completed", False
         lost_device: str | None = None
+        lost_silent = False
         try:
             self._prepare()
             for index, step in enumerate(self.plan.steps):
@@ -466,7 +468,7 @@ class Runner:
                 self._event("warning", ending.kind, "runner", cause)
         except (DeviceSilentError, DeviceFaultError) as exc:
             status, cause, interlock = "tripped", str(exc), True
-            lost_device = exc.device
+            lost_device, lost_silent = exc.device, isinstance(exc, DeviceSilentError)
             self._event("trip", "device", exc.device, cause)
         except Exception as exc:
             status, cause, interlock = "aborted", f"{type(exc).__name__}: {exc}", True
@@ -474,7 +476,11 @@ class Runner:
             self._event("error", "exception", "runner", f"stand made safe after: {where}")
         self._finish_step(status if status != "completed" else None)
         self._make_safe(
-            cause, interlock=interlock, tripped=status != "completed", lost_device=lost_device
+            cause,
+            interlock=interlock,
+            tripped=status != "completed",
+            lost_device=lost_device,
+            lost_silent=lost_silent,
         )
         lateness = self._lateness.summary() if self._lateness is not None else None
         if lateness is not None:
@@ -794,6 +800,7 @@ class Runner:
         if self._motor.enabled and self._ticks % self._can_every == 0:
             self._drive = self.io.drive.sync()
             self._drive_values()
+            self._log_emergencies()
             if self._drive.fault:
                 raise DeviceFaultError(
                     "drive", f"drive in fault, error code 0x{self._drive.error_code:04X}"
@@ -810,6 +817,12 @@ class Runner:
         if self._lateness is not None:
             self._lateness.tick_done(t_s)
         self._record_tick(t_s, block)
+
+    def _log_emergencies(self) -> None:
+        """Each emergency message the drive sent, as a warning event (a reset as info)."""
+        for text in self.io.drive.take_emergencies():
+            severity = "info" if text.startswith("EMCY 0x0000") else "warning"
+            self._event(severity, "emcy", "drive", text)
 
     def _derived_values(self) -> None:
         named = dict(zip(self.signals, self._last_values.tolist(), strict=True))
@@ -1222,7 +1235,12 @@ class Runner:
     # --- the safe state -----------------------------------------------------------------------
 
     def _make_safe(
-        self, cause: str, interlock: bool, tripped: bool, lost_device: str | None = None
+        self,
+        cause: str,
+        interlock: bool,
+        tripped: bool,
+        lost_device: str | None = None,
+        lost_silent: bool = False,
     ) -> None:
         """Bring the stand to its safe state within the configured time and log how long it took.
 
@@ -1230,7 +1248,8 @@ class Runner:
         longer answers, a scan that cannot be read) does not skip the others;
         the closing `safe` event lists what was done and what could not be
         confirmed. The outputs are set directly once more at the end, whatever
-        happened. `lost_device` names a device whose failure ended the run.
+        happened. `lost_device` names a device whose failure ended the run;
+        `lost_silent` says it stopped answering (rather than reporting a fault).
         """
         start = self.stand_time_s
         if self.machine.can("safe"):
@@ -1241,7 +1260,7 @@ class Runner:
             self._event("info", "safing", "runner", f"making the stand safe: {cause}")
             if lost_device == "drive":
                 self._motor.enabled = False  # the tick stops cycling a drive that failed
-                self._drive_lost = True
+                self._drive_lost = "silent" if lost_silent else "faulted"
             if not self._acquiring:
                 self._blind = True  # the run ended before its scan started: nothing to watch
             elif lost_device == "daq":
@@ -1263,6 +1282,7 @@ class Runner:
             unconfirmed.append(f"the safe-state procedure itself ({exc})")
         finally:
             self._direct_safe_actions(beacon=tripped)
+        self._log_emergencies()  # those the drive sent while it was stopped and disabled
         self._safe_time_s = self.stand_time_s - start
         if self.machine.can("tripped") and tripped:
             self.machine.fire("tripped")
@@ -1348,8 +1368,15 @@ class Runner:
         )
 
     def _stop_drive(self) -> None:
-        """Quick stop, wait for the screw to stop, disable; a failed drive is only disabled."""
-        if self._drive_lost:
+        """Quick stop, wait for the screw to stop, disable.
+
+        A drive that went silent is only told to disable. One that faulted
+        stops the motor by its own fault reaction: the procedure watches it
+        end (within the safe-state time), then disables the drive.
+        """
+        if self._drive_lost == "faulted":
+            self._watch_fault_reaction()
+        if self._drive_lost is not None:
             self.io.drive.disable()
             return
         if not self._motor.enabled:
@@ -1365,6 +1392,18 @@ class Runner:
                 break
         self.io.drive.disable()
         self._motor.enabled = False
+
+    def _watch_fault_reaction(self) -> None:
+        """Cycle a faulted drive, the scan going on, until it has ended its fault reaction."""
+        for _ in range(round(self.stand.safety.safe_state_timeout_s / self._dt_s)):
+            self._safing_tick(control=False)
+            if self._ticks % self._can_every:
+                continue
+            self._drive = self.io.drive.sync()
+            self._log_emergencies()
+            if self._drive.state != "FAULT REACTION ACTIVE":
+                return
+            self.io.drive.send(self._motor.target)
 
     def _wait_vented(self) -> None:
         """Wait until the pressure switch shows the supply vented, within the safe-state time."""
@@ -1431,7 +1470,7 @@ _STATE_CODE = {state: code for code, state in enumerate(RunState)}
 
 
 def _idle_reading() -> DriveReading:
-    return DriveReading("switch_on_disabled", False, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    return DriveReading("SWITCH ON DISABLED", False, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 def _chain_trips(inputs: InterlockInputs, t_s: float) -> list[Trip]:

@@ -72,6 +72,7 @@ class AnalogBlock:
 class DriveReading:
     """What the drive reported in this CAN cycle, screw side, with its state."""
 
+    #: The CiA 402 power state by name, such as "OPERATION ENABLED".
     state: str
     fault: bool
     error_code: int
@@ -115,6 +116,10 @@ class DriveIO(Protocol):
 
     def set_torque_limit(self, limit_nm: float | None) -> None:
         """Limit the motor torque (None: the drive's own peak); 402 object 0x6072."""
+
+    def take_emergencies(self) -> tuple[str, ...]:
+        """The drive's emergency messages (EMCY) since the last call, as text naming each code."""
+        ...
 
     def quick_stop(self) -> None:
         """Quick stop: decelerate at the quick-stop rate and hold."""

@@ -88,6 +88,7 @@ class DriveAdapter:
         self._rated_torque_nm = rated_torque_nm
         self._peak_torque_nm = peak_torque_nm
         self._mode: MotorMode = "velocity"
+        self._emergencies_taken = 0
 
     def start(self) -> None:
         self._call(self.driver.start)
@@ -132,6 +133,18 @@ class DriveAdapter:
         )
         per_mille = max(0, round(1000.0 * torque / self._rated_torque_nm))
         self._call(lambda: setattr(self.driver.node.sdo[0x6072], "raw", per_mille))
+
+    def take_emergencies(self) -> tuple[str, ...]:
+        received = self.driver.emergencies
+        if len(received) == self._emergencies_taken:
+            return ()
+        new = received[self._emergencies_taken :]
+        self._emergencies_taken += len(new)
+        return tuple(
+            f"EMCY 0x{record.code:04X} {record.description}"
+            f" (error register 0x{record.register:02X})"
+            for record in new
+        )
 
     def quick_stop(self) -> None:
         self.driver.quick_stop()

@@ -82,6 +82,11 @@ def test_trip_fault_ends_safe_logged_and_exit_1(
         assert safe.severity == "warning" and "not confirmed: drive disabled" in safe.message
     else:
         assert safe.severity == "info", safe.message
+    if spec.startswith("drive-fault"):  # the drive's own emergency message is in the log
+        emcy = [e for e in result.events if e.kind == "emcy"]
+        assert [(e.severity, e.source) for e in emcy] == [("warning", "drive")]
+        assert emcy[0].message.startswith("EMCY 0x2310")  # the world's drive fault: current
+        assert emcy[0].t_s == pytest.approx(FAULT_TIME_S, abs=2e-3)
     with h5py.File(result.log, "r") as log:
         assert log["status"][()].decode() == result.status
         events = log["events"][()]
@@ -93,3 +98,17 @@ def test_no_fault_completes(tmp_path: Path) -> None:
     result = run(request)
     assert result.status == "completed", result.extra["cause"]
     assert not [e for e in result.events if e.severity == "trip"]
+
+
+def test_a_faulted_drive_is_watched_through_its_fault_reaction_then_disabled(
+    tmp_path: Path,
+) -> None:
+    """The drive stops its motor itself; the procedure waits for that, then confirms it off."""
+    request = RunRequest(
+        "load_tracking", out_dir=str(tmp_path), seed=3, faults=("drive-fault@2",), yes=True
+    )
+    result = run(request)
+    assert result.status == "tripped"
+    (safe,) = [event for event in result.events if event.kind == "safe"]
+    assert safe.severity == "info" and "drive disabled" in safe.message, safe.message
+    assert not [e for e in result.events if e.kind == "safing" and e.severity == "error"]

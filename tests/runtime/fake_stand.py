@@ -55,7 +55,7 @@ class FakeDrive:
             raise DeviceSilentError("drive", "no TPDO within 20 ms")
         fault = self.fault_at_s is not None and now >= self.fault_at_s
         return DriveReading(
-            "fault" if fault else "operation_enabled",
+            "FAULT" if fault else "OPERATION ENABLED",
             fault,
             0x2310 if fault else 0,
             self.angle_rad / (2 * math.pi),
@@ -68,6 +68,9 @@ class FakeDrive:
 
     def send(self, target: float) -> None:
         self.target = target
+
+    def take_emergencies(self) -> tuple[str, ...]:
+        return ()
 
     def set_torque_limit(self, limit_nm: float | None) -> None:
         self.torque_limit_nm = limit_nm
