@@ -60,7 +60,7 @@ from drivers.transports.can_bus import attach_network
 PROFILE_402 = 0x0192
 TWO_PI = 2.0 * math.pi
 #: The longest consumer heartbeat time 0x1016 holds (16 bits of ms).
-MAX_HEARTBEAT_TIME_S = 65.535
+MAX_HEARTBEAT_TIME_MS = 0xFFFF
 #: The NMT state byte of the controller's heartbeat.
 HEARTBEAT_OPERATIONAL = 0x05
 
@@ -185,11 +185,12 @@ class Cia402Driver:
                 f" got {params.controller_node_id}",
             )
         timeout_s = params.controller_heartbeat_timeout_s
-        if timeout_s != 0 and not 2 * params.cycle_period_s <= timeout_s <= MAX_HEARTBEAT_TIME_S:
+        shortest_ms = shortest_heartbeat_time_ms(params.cycle_period_s)
+        if timeout_s != 0 and not shortest_ms <= round(timeout_s * 1000) <= MAX_HEARTBEAT_TIME_MS:
             raise ParameterError(
                 "controller_heartbeat_timeout_s",
-                f"expected 0 (not watched) or {2 * params.cycle_period_s * 1e3:g} ms"
-                f" (two cycles) to {MAX_HEARTBEAT_TIME_S:g} s, got {timeout_s:g} s",
+                f"expected 0 (not watched) or {shortest_ms} ms (two cycles, whole ms)"
+                f" to {MAX_HEARTBEAT_TIME_MS} ms, got {timeout_s * 1e3:g} ms",
             )
         self.bus = bus
         self.params = params
@@ -285,6 +286,8 @@ class Cia402Driver:
 
     def _configure(self) -> None:
         sdo, params = self.node.sdo, self.params
+        if params.controller_heartbeat_timeout_s:
+            self._end_stale_watch()
         sdo[0x1006].raw = round(params.cycle_period_s * 1e6)
         sdo[0x1017].raw = round(params.heartbeat_period_s * 1000)
         if params.abort_connection_option is not None:
@@ -477,8 +480,9 @@ class Cia402Driver:
     def disable(self, max_cycles: int = 20) -> DriveFeedback:
         """Bring the drive to SWITCH ON DISABLED (power stage off), then stop its heartbeat watch.
 
-        A drive that does not take the end of the watch is left watching: with
-        its power stage off, its reaction to the missing heartbeat moves nothing.
+        A drive that does not take the end of the watch is left watching, and
+        reacts to the missing heartbeat with its power stage already off (with
+        the fault reaction, it then needs a fault reset before it enables).
         """
         self.request_state("SWITCH ON DISABLED")
         feedback = self.run_until(lambda f: f.state in ("SWITCH ON DISABLED", "FAULT"), max_cycles)
@@ -487,6 +491,19 @@ class Cia402Driver:
         return feedback
 
     # --- internals -------------------------------------------------------------------------
+
+    def _end_stale_watch(self) -> None:
+        """End a heartbeat watch an earlier controller left set; refuse a drive without one."""
+        refusal = (
+            f"node {self.params.node_id} has no consumer heartbeat (0x1016) to watch the"
+            ' controller by; a drive without it needs lost_master_timeout = "0 s"'
+        )
+        if 0x1016 not in self.node.object_dictionary:
+            raise DeviceProtocolError(self.name, f"{refusal} (its EDS has none)")
+        try:
+            self.node.sdo[0x1016][1].raw = 0
+        except SdoAbortedError as exc:
+            raise DeviceProtocolError(self.name, f"{refusal} ({exc})") from None
 
     def _watch_controller(self, on: bool) -> None:
         """Start (with a first heartbeat) or end the drive's watch on this controller (0x1016)."""
@@ -615,6 +632,11 @@ class Cia402Driver:
         record = EmcyRecord(entry.code, entry.register, entry.get_desc())
         self.emergencies.append(record)
         self._new_emcy.append(record)
+
+
+def shortest_heartbeat_time_ms(cycle_period_s: float) -> int:
+    """The shortest consumer heartbeat time worth setting: two cycles, in whole ms (at least 1)."""
+    return max(1, math.ceil(round(2 * cycle_period_s * 1000, 9)))
 
 
 def _struct_code(entry: object) -> str:

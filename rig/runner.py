@@ -62,6 +62,8 @@ HANDOFF_TICKS = 200
 PRESSURE_TIMEOUT_S = 5.0
 #: Drive speed under which a quick stop counts as finished, screw rev/s.
 STOPPED_SPEED_REV_S = 0.05
+#: CiA 402 states in which a drive is stopping its motor by itself.
+DRIVE_STOPPING_STATES = ("FAULT REACTION ACTIVE", "QUICK STOP ACTIVE")
 #: Force within which an unload counts as finished, as a fraction of the frame rating.
 UNLOADED_FRACTION = 0.005
 
@@ -357,6 +359,8 @@ class Runner:
         self._blind = False
         #: Why the drive ended the run: it went silent, or it faulted and still answers.
         self._drive_lost: Literal["silent", "faulted"] | None = None
+        #: The safe-state procedure has asked the drive to stop.
+        self._drive_stopping = False
         self._ticks = 0
         self._scan_rate_hz = options.scan_rate_hz
         self._scans_per_tick = 1
@@ -804,6 +808,10 @@ class Runner:
             if self._drive.fault:
                 raise DeviceFaultError(
                     "drive", f"drive in fault, error code 0x{self._drive.error_code:04X}"
+                )
+            if self._drive.state != "OPERATION ENABLED" and not self._drive_stopping:
+                raise DeviceFaultError(
+                    "drive", f"drive left OPERATION ENABLED by itself: now {self._drive.state}"
                 )
         self._derived_values()
         low[n_analog:] = self._last_values[n_analog:]
@@ -1370,17 +1378,19 @@ class Runner:
     def _stop_drive(self) -> None:
         """Quick stop, wait for the screw to stop, disable.
 
-        A drive that went silent is only told to disable. One that faulted
-        stops the motor by its own fault reaction: the procedure watches it
-        end (within the safe-state time), then disables the drive.
+        A drive that went silent is only told to disable. One that faulted,
+        or left OPERATION ENABLED by itself, stops the motor by its own fault
+        reaction or quick stop: the procedure watches that end (within the
+        safe-state time), then disables the drive.
         """
         if self._drive_lost == "faulted":
-            self._watch_fault_reaction()
+            self._watch_drive_stop()
         if self._drive_lost is not None:
             self.io.drive.disable()
             return
         if not self._motor.enabled:
             return
+        self._drive_stopping = True
         self.io.drive.quick_stop()
         timeout_ticks = round(self.stand.safety.safe_state_timeout_s / self._dt_s)
         for _ in range(timeout_ticks):
@@ -1393,17 +1403,24 @@ class Runner:
         self.io.drive.disable()
         self._motor.enabled = False
 
-    def _watch_fault_reaction(self) -> None:
-        """Cycle a faulted drive, the scan going on, until it has ended its fault reaction."""
-        for _ in range(round(self.stand.safety.safe_state_timeout_s / self._dt_s)):
+    def _watch_drive_stop(self) -> None:
+        """Cycle a drive stopping by itself, the scan going on, until it has ended the stop.
+
+        The driver is first asked for a quick stop, so that no cycle walks
+        the drive back towards OPERATION ENABLED.
+        """
+        self.io.drive.quick_stop()
+        timeout_s = self.stand.safety.safe_state_timeout_s
+        for tick in range(round(timeout_s / self._dt_s)):
             self._safing_tick(control=False)
-            if self._ticks % self._can_every:
+            if tick % self._can_every:
                 continue
             self._drive = self.io.drive.sync()
             self._log_emergencies()
-            if self._drive.state != "FAULT REACTION ACTIVE":
+            if self._drive.state not in DRIVE_STOPPING_STATES:
                 return
             self.io.drive.send(self._motor.target)
+        raise _SafingError(f"the drive was still {self._drive.state} after {timeout_s:g} s")
 
     def _wait_vented(self) -> None:
         """Wait until the pressure switch shows the supply vented, within the safe-state time."""

@@ -23,8 +23,8 @@ that this module adds what a drive's firmware does:
 - a consumer heartbeat (0x1016 sub-index 1: producer node ID, time in ms):
   once the producer's first heartbeat has arrived, a SYNC that finds none
   for longer than the time sends EMCY 0x8130 and reacts by 0x6007 as for a
-  lost SYNC. The twin times it by the SYNC clock, the only clock it has;
-  with no SYNC at all the lost-SYNC reaction above comes first.
+  lost SYNC. The twin times it by the SYNC clock, the only clock it has
+  (without SYNCs no simulated time passes for it).
 
 At each SYNC the twin, in this order: advances its actuator by the
 communication cycle period 0x1006 (only when it keeps its own time, i.e.
@@ -687,8 +687,8 @@ class Cia402DriveTwin:
             return
         self._heartbeat_age_us = None
         if self._parameter(0x6007) != 1:
-            self._values[0x1001] = _COMMUNICATION_ERROR_REGISTER
-            self.node.emcy.send(HEARTBEAT_LOSS_CODE, _COMMUNICATION_ERROR_REGISTER)
+            self._values[0x1001] |= _COMMUNICATION_ERROR_REGISTER
+            self.node.emcy.send(HEARTBEAT_LOSS_CODE, self._values[0x1001])
         self._react_to_lost_master(HEARTBEAT_LOSS_CODE)
 
     # --- actuator ------------------------------------------------------------------------

@@ -113,12 +113,12 @@ CASES: list[tuple[str, Mutation, str]] = [
     (
         "lost-master-timeout-under-two-cycles",
         _set("devices.drive.lost_master_timeout", "1 ms"),
-        "devices.drive.lost_master_timeout: expected 0 s (not watched) or 2 ms",
+        "devices.drive.lost_master_timeout: expected 0 s (not watched) or 2 ms (two CAN",
     ),
     (
         "lost-master-timeout-beyond-16-bits",
         _set("devices.drive.lost_master_timeout", "70 s"),
-        "to 65.535 s, got 70000 ms",
+        "to 65535 ms, got 70000 ms",
     ),
     (
         "lost-master-timeout-negative",

@@ -38,6 +38,10 @@ class FakeDrive:
     quick_stopping: bool = False
     fault_at_s: float | None = None
     silent_at_s: float | None = None
+    #: When the drive quick-stops by itself (as on a lost master), sending EMCY 0x8130.
+    own_stop_at_s: float | None = None
+    emergencies: list[str] = field(default_factory=list)
+    speed_at_disable_rad_s: float | None = None
     clock: list[float] = field(default_factory=lambda: [0.0])
 
     def start(self) -> None:
@@ -54,8 +58,17 @@ class FakeDrive:
         if self.silent_at_s is not None and now >= self.silent_at_s:
             raise DeviceSilentError("drive", "no TPDO within 20 ms")
         fault = self.fault_at_s is not None and now >= self.fault_at_s
+        own_stop = self.own_stop_at_s is not None and now >= self.own_stop_at_s
+        if own_stop and not self.quick_stopping:
+            self.quick_stopping = True
+            self.emergencies.append("EMCY 0x8130 heartbeat (error register 0x11)")
+        state = "OPERATION ENABLED"
+        if fault:
+            state = "FAULT"
+        elif own_stop:
+            state = "QUICK STOP ACTIVE" if abs(self.speed_rad_s) > 0.01 else "SWITCH ON DISABLED"
         return DriveReading(
-            "FAULT" if fault else "OPERATION ENABLED",
+            state,
             fault,
             0x2310 if fault else 0,
             self.angle_rad / (2 * math.pi),
@@ -70,7 +83,9 @@ class FakeDrive:
         self.target = target
 
     def take_emergencies(self) -> tuple[str, ...]:
-        return ()
+        taken = tuple(self.emergencies)
+        self.emergencies.clear()
+        return taken
 
     def set_torque_limit(self, limit_nm: float | None) -> None:
         self.torque_limit_nm = limit_nm
@@ -81,6 +96,8 @@ class FakeDrive:
     def disable(self) -> None:
         if self.silent_at_s is not None and self.clock[0] >= self.silent_at_s:
             raise DeviceSilentError("drive", "no TPDO within 20 ms")
+        if self.enabled:
+            self.speed_at_disable_rad_s = self.speed_rad_s
         self.enabled = False
 
     def close(self) -> None:

@@ -12,7 +12,10 @@ from rig.config import load_stand
 from rig.runner import Event, Runner, RunOptions, RunOutcome
 from rig.sequence import (
     CheckResult,
+    MotorCommand,
     Plan,
+    Step,
+    StepKind,
     StepLimit,
     check,
     cycle,
@@ -22,7 +25,7 @@ from rig.sequence import (
     set_device,
 )
 from rig.stand import DeviceSilentError
-from rig.waveforms import Sine
+from rig.waveforms import Hold, Sine
 from tests.runtime.fake_stand import FakeStand
 
 STAND = load_stand(Path(__file__).resolve().parents[2] / "configs" / "stand.toml")
@@ -425,4 +428,21 @@ def test_force_error_detector_catches_a_loop_that_cannot_follow() -> None:
     outcome = Runner(fake, STAND, ramp_hold_plan(60_000.0), options()).execute()
     assert outcome.status == "tripped"
     assert any(event.kind == "error" for event in outcome.events)
+    assert_safe(fake)
+
+
+def test_a_drive_that_stops_by_itself_trips_and_is_watched_to_rest_before_it_is_disabled() -> None:
+    fake = FakeStand(STAND)
+    fake.drive.own_stop_at_s = 1.0  # a quick stop of its own, as on a lost master
+    spin = Step("spin", StepKind.HOLD, motor=MotorCommand("velocity", Hold(20.0, 3.0)))
+    outcome = Runner(fake, STAND, Plan("test", (spin,)), options()).execute()
+    assert outcome.status == "tripped"
+    assert "left OPERATION ENABLED by itself: now QUICK STOP ACTIVE" in outcome.cause
+    emcy = [event for event in outcome.events if event.kind == "emcy"]
+    assert [(e.severity, e.source, e.message[:11]) for e in emcy] == [
+        ("warning", "drive", "EMCY 0x8130")
+    ]
+    assert safe_event(outcome).severity == "info"
+    assert fake.drive.speed_at_disable_rad_s is not None
+    assert abs(fake.drive.speed_at_disable_rad_s) <= 0.01  # its own stop ran to the end
     assert_safe(fake)

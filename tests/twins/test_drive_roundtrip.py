@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import can
@@ -380,12 +381,76 @@ def test_a_drive_whose_controller_heartbeat_stops_reacts_by_its_abort_connection
         stand.close()
 
 
+def test_enable_after_disable_watches_again_and_start_clears_a_stale_watch(stand: Stand) -> None:
+    consumer = stand.twin.node.sdo[0x1016][1]  # type: ignore[index]
+    driver = stand.driver
+    driver.set_mode(OperatingMode.CYCLIC_SYNCHRONOUS_VELOCITY)
+    driver.enable()
+    driver.disable()
+    driver.enable()
+    assert consumer.raw == (127 << 16) | 100
+    for _ in range(300):  # three timeouts: the heartbeat goes out again
+        driver.cycle()
+    assert stand.twin.state is State.OPERATION_ENABLED
+    driver.close()  # a controller that leaves without disabling (a crash, say)
+    restarted = Cia402Driver(
+        stand.master_bus, Cia402Params(eds_path=DEFAULT_EDS, sdo_timeout_s=2.0)
+    )
+    restarted.start()
+    assert consumer.raw == 0  # the next controller's start-up ends the old watch
+    stand.driver = restarted
+
+
+def _eds_without_consumer_heartbeat(tmp_path: Path) -> Path:
+    """The drive's EDS with object 0x1016 taken out."""
+    lines = DEFAULT_EDS.read_text().splitlines()
+    kept: list[str] = []
+    in_1016 = False
+    for line in lines:
+        if line.startswith("["):
+            in_1016 = line.startswith("[1016")
+        if not in_1016 and line.split("=")[-1] != "0x1016":
+            kept.append(line)
+    path = tmp_path / "no_1016.eds"
+    path.write_text("\n".join(kept) + "\n")
+    return path
+
+
+@pytest.mark.parametrize("side", ["driver's EDS", "drive"])
+def test_a_drive_without_a_consumer_heartbeat_is_refused_at_start_up(
+    side: str, tmp_path: Path
+) -> None:
+    eds = _eds_without_consumer_heartbeat(tmp_path)
+    master_bus, drive_bus = InProcessBus("no-1016"), InProcessBus("no-1016")
+    twin = start_drive_twin(
+        drive_bus, actuator=MotorDouble(), eds_path=eds if side == "drive" else DEFAULT_EDS
+    )
+    driver_eds = eds if side != "drive" else DEFAULT_EDS
+    driver = Cia402Driver(master_bus, Cia402Params(eds_path=driver_eds, sdo_timeout_s=2.0))
+    unwatched = Cia402Driver(
+        master_bus,
+        Cia402Params(eds_path=driver_eds, sdo_timeout_s=2.0, controller_heartbeat_timeout_s=0),
+    )
+    try:
+        with pytest.raises(DeviceProtocolError, match=r"0x1016.*lost_master_timeout = \"0 s\""):
+            driver.start()
+        driver.close()
+        unwatched.start()  # with the watch off, the same drive starts
+        unwatched.set_mode(OperatingMode.CYCLIC_SYNCHRONOUS_VELOCITY)
+        assert unwatched.enable().state == "OPERATION ENABLED"
+    finally:
+        unwatched.close()
+        twin.stop()
+        master_bus.shutdown()
+        drive_bus.shutdown()
+
+
 @pytest.mark.parametrize(
     ("params", "field"),
     [
         ({"controller_node_id": 1}, "controller_node_id"),  # the drive's own
         ({"controller_node_id": 128}, "controller_node_id"),
-        ({"controller_heartbeat_timeout_s": 1.5e-3}, "controller_heartbeat_timeout_s"),
+        ({"controller_heartbeat_timeout_s": 1.4e-3}, "controller_heartbeat_timeout_s"),  # 1 ms
         ({"controller_heartbeat_timeout_s": 70.0}, "controller_heartbeat_timeout_s"),
     ],
 )
