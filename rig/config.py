@@ -528,6 +528,8 @@ class Dda06Device(_Model):
     transport: Transports
 
 
+#: The output line that pulses the watchdog relay of the pump and unload-valve supply.
+CONTROLLER_OK_LINE = "controller_ok"
 #: The longest consumer heartbeat time a CANopen drive holds (0x1016 keeps 16 bits of ms).
 MAX_HEARTBEAT_TIME_MS = 0xFFFF
 #: Abort connection option codes (0x6007) by the name the stand config gives them.
@@ -800,7 +802,11 @@ class StallDetector(_Model):
 
 
 class Safety(_Model):
-    """Limit, error and stall detectors and the safe-state procedure's bounds."""
+    """Limit, error and stall detectors and the safe-state procedure's bounds.
+
+    `controller_watchdog_timeout_s` is the drop-out time of the watchdog relay
+    that the `controller_ok` line pulses, when the stand has that line.
+    """
 
     limits: dict[str, LimitDetector]
     errors: ErrorDetectors
@@ -809,6 +815,7 @@ class Safety(_Model):
     safe_state_timeout_s: Duration = Field(alias="safe_state_timeout")
     saturation_action: Literal["indicate", "hold", "stop", "interlock"] = "interlock"
     conditioner_poll_period_s: Duration = Field(alias="conditioner_poll_period")
+    controller_watchdog_timeout_s: Duration = Field(0.05, alias="controller_watchdog_timeout")
 
 
 # --- the whole stand ------------------------------------------------------------------
@@ -1347,6 +1354,17 @@ def _check_outputs_and_digital(config: StandConfig, add: Callable[[str, str], No
     }
     for missing in sorted(required - set(config.digital)):
         add(f"digital.{missing}", "missing: the safety chain needs this line")
+    watchdog = config.digital.get(CONTROLLER_OK_LINE)
+    if watchdog is not None:
+        if watchdog.direction != "out" or watchdog.width != 1:
+            add(f"digital.{CONTROLLER_OK_LINE}", "expected one output bit that pulses the relay")
+        shortest_s = 2.0 / config.acquisition.control_rate_hz
+        if config.safety.controller_watchdog_timeout_s < shortest_s:
+            add(
+                "safety.controller_watchdog_timeout",
+                f"expected at least two control ticks ({shortest_s * 1e3:g} ms): the line"
+                " changes once a tick at most",
+            )
     coding = config.digital.get("cylinder_code")
     if coding is not None:
         largest = max(cylinder.coding for cylinder in config.cylinders.values())

@@ -27,7 +27,7 @@ from typing import Any, Literal, Protocol
 
 import numpy as np
 
-from rig.config import StandConfig
+from rig.config import CONTROLLER_OK_LINE, StandConfig
 from rig.control import Pidf, PidfGains, RateLimiter
 from rig.safety import (
     ACTION_RANK,
@@ -296,6 +296,13 @@ class Runner:
         self._column = {name: index for index, name in enumerate(self.signals)}
         self._dt_s = 1.0 / options.control_rate_hz
         self._can_every = max(1, round(options.control_rate_hz / options.can_cycle_rate_hz))
+        #: Ticks between changes of the watchdog relay's line, four per drop-out time (0: none).
+        self._pulse_every = (
+            max(1, int(stand.safety.controller_watchdog_timeout_s / 4 / self._dt_s))
+            if CONTROLLER_OK_LINE in stand.digital
+            else 0
+        )
+        self._pulse_high = False
         self._watchdog = Watchdog(options.late_tick_threshold)
         self._lateness = TickLateness() if options.paced else None
         errors = stand.safety.errors
@@ -822,6 +829,9 @@ class Runner:
             self._control(t_s)
         if self._motor.enabled and self._ticks % self._can_every == 0:
             self.io.drive.send(self._motor.target)
+        if self._pulse_every and self._ticks % self._pulse_every == 0:
+            self._pulse_high = not self._pulse_high
+            self.io.set_lines(controller_ok=self._pulse_high)
         if self._lateness is not None:
             self._lateness.tick_done(t_s)
         self._record_tick(t_s, block)

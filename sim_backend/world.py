@@ -4,7 +4,9 @@ The world implements the seams of `sim_backend.ports` over the plant: the
 DAQ twin's inputs (`acquire`/`idle`, the only calls that advance simulated
 time — the pacer is the clock), the D/A outputs into the valve amplifier, the
 8255's relay outputs and switch inputs, the drive's motor, and the
-conditioners' analog hooks. It also plays the operator's hands on the
+conditioners' analog hooks, and the watchdog relay that powers the pump and
+unload-valve relays only while the controller pulses its line (when the
+wiring has one: `controller_watchdog_s`). It also plays the operator's hands on the
 simulated stand (fitting a cylinder, turning the side-load rod), injects the
 device-level faults at their simulated times, and in real-time mode holds
 simulated time back to the wall clock.
@@ -58,7 +60,9 @@ class WorldWiring:
     `valve_channel` is the D/A channel of the servo-valve amplifier, whose
     gain turns volts into coil amperes; `outputs` and `inputs` name the
     8255 lines; `conditioner_slots` lists, per conditioner, the sensor in
-    each slot; `pressure_switch_pa` is the supply pressure switch's set point.
+    each slot; `pressure_switch_pa` is the supply pressure switch's set point;
+    `controller_watchdog_s` is the drop-out time of the watchdog relay that
+    the `controller_ok` output pulses (None: no such relay).
     Inputs wired to nothing read 0 V (tied to ground on the terminal board).
     """
 
@@ -70,6 +74,7 @@ class WorldWiring:
     inputs: Mapping[str, Line]
     conditioner_slots: Mapping[str, Sequence[str]]
     pressure_switch_pa: float
+    controller_watchdog_s: float | None = None
 
 
 class FaultableDrive(Protocol):
@@ -133,6 +138,9 @@ class World:
                 f"analog inputs {list(wiring.analog_inputs)} beyond 0..{self.n_inputs - 1}"
             )
         self._port_latches = {"A": 0, "B": 0, "C": 0}
+        #: When the controller last changed its watchdog line (the relay's pulse), s.
+        self._last_pulse_s: float | None = None
+        self._relay_closed = wiring.controller_watchdog_s is None
         self._estop_open = False
         self._gate_open = False
         self._faults: list[_DeviceFault] = []
@@ -157,8 +165,18 @@ class World:
     def acquire(self, n_scans: int, scan_period_s: float) -> np.ndarray:
         """Advance by n_scans·period; each input's voltage at each scan (n_scans, n_inputs)."""
         with self._lock:
-            self._apply_device_faults(self.time_s + n_scans * scan_period_s)
-            volts = self.plant.advance_sampled(n_scans, scan_period_s)
+            until_s = self.time_s + n_scans * scan_period_s
+            self._apply_device_faults(until_s)
+            drop_s = self._relay_drop_s()
+            if drop_s is None or drop_s >= until_s:
+                volts = self.plant.advance_sampled(n_scans, scan_period_s)
+            else:  # the relay drops out between two scans of this block
+                scans_s = (drop_s - self.time_s) / scan_period_s
+                before = min(n_scans, max(0, math.ceil(scans_s - 1e-9)))
+                first = self.plant.advance_sampled(before, scan_period_s)
+                self._drop_relay()
+                rest = self.plant.advance_sampled(n_scans - before, scan_period_s)
+                volts = np.concatenate((first, rest))
         out = _wire_inputs(volts, self._columns, self._inputs, self.n_inputs)
         self._drive_on_its_own()
         self._pace()
@@ -167,8 +185,13 @@ class World:
     def idle(self, duration_s: float) -> None:
         """Let time pass with no scan."""
         with self._lock:
-            self._apply_device_faults(self.time_s + duration_s)
-            self.plant.advance(duration_s)
+            until_s = self.time_s + duration_s
+            self._apply_device_faults(until_s)
+            drop_s = self._relay_drop_s()
+            if drop_s is not None and drop_s < until_s:
+                self.plant.advance(max(0.0, drop_s - self.time_s))
+                self._drop_relay()
+            self.plant.advance(until_s - self.time_s)
         self._drive_on_its_own()
         self._pace()
 
@@ -211,12 +234,34 @@ class World:
                 self.plant.set_valve_current(volts * self.wiring.valve_amps_per_volt)
 
     def set_output_bits(self, port: str, value: int) -> None:
-        """An 8255 port's output latch drives the pump relays and the beacon."""
+        """An 8255 port's output latch drives the pump relays, the beacon and the watchdog."""
+        pulsed_before = self._line_on("controller_ok")
         self._port_latches[port] = value
-        running = self._line_on("pump_run")
-        loaded = self._line_on("unload_valve")
         with self._lock:
-            self.plant.set_pump(running, running and loaded)
+            if self._line_on("controller_ok") != pulsed_before:
+                self._last_pulse_s = self.time_s
+                self._relay_closed = True
+            self._power_pump()
+
+    @property
+    def relay_closed(self) -> bool:
+        """Whether the watchdog relay powers the pump and unload-valve relays."""
+        return self._relay_closed
+
+    def _power_pump(self) -> None:
+        running = self._relay_closed and self._line_on("pump_run")
+        self.plant.set_pump(running, running and self._line_on("unload_valve"))
+
+    def _relay_drop_s(self) -> float | None:
+        """When the closed watchdog relay drops out if no pulse comes first (None: it is open)."""
+        timeout_s = self.wiring.controller_watchdog_s
+        if timeout_s is None or not self._relay_closed or self._last_pulse_s is None:
+            return None
+        return self._last_pulse_s + timeout_s
+
+    def _drop_relay(self) -> None:
+        self._relay_closed = False
+        self._power_pump()
 
     def beacon_on(self) -> bool:
         """Whether the warning beacon is lit."""

@@ -19,7 +19,7 @@ from rig.backends.stand_io import (
     TerminalOperator,
     conditioner_slots,
 )
-from rig.config import ConditionerDevice, StandConfig
+from rig.config import CONTROLLER_OK_LINE, ConditionerDevice, StandConfig
 from rig.faults import FaultSpec
 from sim_backend import start_drive_twin
 from sim_backend.plant import Plant
@@ -87,6 +87,11 @@ def world_wiring(stand: StandConfig) -> WorldWiring:
         inputs=inputs,
         conditioner_slots=slots,
         pressure_switch_pa=stand.hydraulics.pump.pressure_switch_pa,
+        controller_watchdog_s=(
+            stand.safety.controller_watchdog_timeout_s
+            if CONTROLLER_OK_LINE in stand.digital
+            else None
+        ),
     )
 
 

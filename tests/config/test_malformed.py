@@ -121,6 +121,16 @@ CASES: list[tuple[str, Mutation, str]] = [
         "to 65535 ms, got 70000 ms",
     ),
     (
+        "watchdog-line-as-input",
+        _set("digital.controller_ok.direction", "in"),
+        "digital.controller_ok: expected one output bit that pulses the relay",
+    ),
+    (
+        "watchdog-drop-out-under-two-ticks",
+        _set("safety.controller_watchdog_timeout", "1 ms"),
+        "safety.controller_watchdog_timeout: expected at least two control ticks (2 ms)",
+    ),
+    (
         "lost-master-timeout-negative",
         _set("devices.drive.lost_master_timeout", "-5 ms"),
         "devices.drive.lost_master_timeout",

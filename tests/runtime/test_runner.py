@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rig.config import load_stand
+from rig.config import load_stand, parse_stand
 from rig.runner import Event, Runner, RunOptions, RunOutcome
 from rig.sequence import (
     CheckResult,
@@ -28,7 +28,8 @@ from rig.stand import DeviceSilentError
 from rig.waveforms import Hold, Sine
 from tests.runtime.fake_stand import FakeStand
 
-STAND = load_stand(Path(__file__).resolve().parents[2] / "configs" / "stand.toml")
+STAND_PATH = Path(__file__).resolve().parents[2] / "configs" / "stand.toml"
+STAND = load_stand(STAND_PATH)
 LBF = 4.4482216152605
 
 
@@ -446,3 +447,31 @@ def test_a_drive_that_stops_by_itself_trips_and_is_watched_to_rest_before_it_is_
     assert fake.drive.speed_at_disable_rad_s is not None
     assert abs(fake.drive.speed_at_disable_rad_s) <= 0.01  # its own stop ran to the end
     assert_safe(fake)
+
+
+def test_the_loop_pulses_the_watchdog_relay_four_times_per_drop_out_time() -> None:
+    fake = FakeStand(STAND)
+    changes: list[float] = []
+    set_lines = fake.set_lines
+
+    def recording(**states: bool) -> None:
+        if "controller_ok" in states and states["controller_ok"] != fake.lines.get("controller_ok"):
+            changes.append(fake.clock[0])
+        set_lines(**states)
+
+    fake.set_lines = recording  # type: ignore[method-assign]
+    outcome = Runner(fake, STAND, ramp_hold_plan(), options()).execute()
+    assert outcome.status == "completed"
+    gaps = np.diff(changes)
+    assert gaps.max() == pytest.approx(0.012, abs=1e-6)  # 50 ms / 4, in whole 1 ms ticks
+    assert len(changes) == pytest.approx(outcome.sim_time_s / 0.012, abs=2)
+
+
+def test_a_stand_without_the_watchdog_line_pulses_nothing() -> None:
+    text = STAND_PATH.read_text()
+    start = text.index("[digital.controller_ok]")
+    without = text[:start] + text[text.index("[digital.estop_chain]") :]
+    stand = parse_stand(without, str(STAND_PATH))
+    fake = FakeStand(stand)
+    assert Runner(fake, stand, ramp_hold_plan(), options()).execute().status == "completed"
+    assert "controller_ok" not in fake.lines

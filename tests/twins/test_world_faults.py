@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rig.backends.plant_parameters import plant_parameters
@@ -13,6 +15,7 @@ from sim_backend.plant import Plant
 from sim_backend.world import World
 
 STAND = Path(__file__).resolve().parents[2] / "configs" / "stand.toml"
+PSI_PA = 6894.757293168
 
 
 class DriveTwinDouble:
@@ -53,3 +56,45 @@ def test_a_silenced_drive_notices_its_lost_master_after_its_detection_time() -> 
     # each is applied as the 0.5 ms scan that reaches its time (0.0105 s, 0.0135 s) begins
     assert silenced_at == pytest.approx(0.0100, abs=1e-9)
     assert noticed_at == pytest.approx(0.0130, abs=1e-9)
+
+
+def _pressurised_world(stand_watchdog_s: float | None) -> World:
+    """A world with the pump loaded for 1 s, the controller pulsing its line every 12 ms."""
+    stand = load_stand(STAND)
+    wiring = replace(world_wiring(stand), controller_watchdog_s=stand_watchdog_s)
+    world = World(Plant(plant_parameters(stand), seed=5), wiring)
+    port_a = 0b011  # pump_run (bit 0) and unload_valve (bit 1), controller_ok (bit 3) low
+    for tick in range(1000):
+        if tick % 12 == 0:
+            port_a ^= 0b1000
+        world.set_output_bits("A", port_a)
+        world.acquire(1, 1e-3)
+    return world
+
+
+def test_the_watchdog_relay_drops_the_pump_out_when_the_controller_stops_pulsing() -> None:
+    watched, unwatched = _pressurised_world(0.05), _pressurised_world(None)
+    assert watched.relay_closed and watched.plant.supply_pressure_pa > 2000 * PSI_PA
+    last_pulse_s = 0.996  # tick 996 was the last multiple of 12; the controller then hangs
+    supply = list(world_wiring(load_stand(STAND)).analog_inputs.values()).index("pressure_supply")
+    hung = watched.acquire(300, 1e-3)[:, supply]  # 0.3 s in one block, as after an overrun
+    running_on = unwatched.acquire(300, 1e-3)[:, supply]
+    assert not watched.relay_closed
+    first_apart = int(np.flatnonzero(hung != running_on)[0])
+    dropped_at_s = 1.0 + first_apart * 1e-3  # the end of the last scan the two runs share
+    assert dropped_at_s == pytest.approx(last_pulse_s + 0.05, abs=1e-9)
+    assert watched.plant.supply_pressure_pa < 500 * PSI_PA  # vented to tank by the released valve
+    assert unwatched.plant.supply_pressure_pa > 2000 * PSI_PA
+
+
+def test_the_watchdog_relay_stays_open_until_the_first_pulse() -> None:
+    stand = load_stand(STAND)
+    world = World(Plant(plant_parameters(stand)), world_wiring(stand))
+    world.set_output_bits("A", 0b011)  # pump on and loaded, but no pulse yet
+    world.idle(0.5)
+    assert not world.relay_closed and world.plant.supply_pressure_pa < 100 * PSI_PA
+    world.set_output_bits("A", 0b1011)
+    world.idle(0.04)  # inside the drop-out time: the pump runs
+    assert world.relay_closed and world.plant.supply_pressure_pa > 1000 * PSI_PA
+    world.idle(0.5)  # one pulse only: the relay drops out 50 ms after it
+    assert not world.relay_closed
