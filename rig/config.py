@@ -1357,7 +1357,11 @@ def _check_outputs_and_digital(config: StandConfig, add: Callable[[str, str], No
     watchdog = config.digital.get(CONTROLLER_OK_LINE)
     if watchdog is not None:
         if watchdog.direction != "out" or watchdog.width != 1:
-            add(f"digital.{CONTROLLER_OK_LINE}", "expected one output bit that pulses the relay")
+            add(
+                f"digital.{CONTROLLER_OK_LINE}",
+                "expected one output bit that pulses the relay, got direction"
+                f" {watchdog.direction!r}, width {watchdog.width}",
+            )
         shortest_s = 2.0 / config.acquisition.control_rate_hz
         if config.safety.controller_watchdog_timeout_s < shortest_s:
             add(

@@ -137,6 +137,8 @@ class World:
             raise ValueError(
                 f"analog inputs {list(wiring.analog_inputs)} beyond 0..{self.n_inputs - 1}"
             )
+        if wiring.controller_watchdog_s is not None and "controller_ok" not in wiring.outputs:
+            raise ValueError("a watchdog relay needs its controller_ok output line in the wiring")
         self._port_latches = {"A": 0, "B": 0, "C": 0}
         #: When the controller last changed its watchdog line (the relay's pulse), s.
         self._last_pulse_s: float | None = None
@@ -235,9 +237,9 @@ class World:
 
     def set_output_bits(self, port: str, value: int) -> None:
         """An 8255 port's output latch drives the pump relays, the beacon and the watchdog."""
-        pulsed_before = self._line_on("controller_ok")
-        self._port_latches[port] = value
         with self._lock:
+            pulsed_before = self._line_on("controller_ok")
+            self._port_latches[port] = value
             if self._line_on("controller_ok") != pulsed_before:
                 self._last_pulse_s = self.time_s
                 self._relay_closed = True

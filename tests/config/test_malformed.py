@@ -123,7 +123,12 @@ CASES: list[tuple[str, Mutation, str]] = [
     (
         "watchdog-line-as-input",
         _set("digital.controller_ok.direction", "in"),
-        "digital.controller_ok: expected one output bit that pulses the relay",
+        "digital.controller_ok: expected one output bit that pulses the relay, got direction 'in'",
+    ),
+    (
+        "watchdog-line-two-bits-wide",
+        _set("digital.controller_ok.width", 2),
+        "got direction 'out', width 2",
     ),
     (
         "watchdog-drop-out-under-two-ticks",
