@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 import threading
 import traceback
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import partial
 from typing import Any, Literal, Protocol
@@ -62,6 +62,8 @@ HANDOFF_TICKS = 200
 PRESSURE_TIMEOUT_S = 5.0
 #: Drive speed under which a quick stop counts as finished, screw rev/s.
 STOPPED_SPEED_REV_S = 0.05
+#: Slack on the stand's clock when a safe-state stage checks its time, s.
+SAFING_CLOCK_TOLERANCE_S = 1e-9
 #: CiA 402 states in which a drive is stopping its motor by itself.
 DRIVE_STOPPING_STATES = ("FAULT REACTION ACTIVE", "QUICK STOP ACTIVE")
 #: Force within which an unload counts as finished, as a fraction of the frame rating.
@@ -1342,8 +1344,7 @@ class Runner:
                 return
             except Exception as exc:
                 self._go_blind(f"a tick failed while safing ({exc})")
-        self.io.wait_s(self._dt_s)
-        self._unscanned_s += self._dt_s
+        self._unscanned_s += self.io.wait_s(self._dt_s)
 
     def _go_blind(self, why: str) -> None:
         """Stop ticking: null the valve and unload the pump now, and say so in the log."""
@@ -1358,9 +1359,22 @@ class Runner:
         self._valve_current_a = 0.0
         self.io.set_lines(unload_valve=False, pump_run=False)
 
+    def _within_safe_state_time(self) -> Iterator[int]:
+        """0, 1, 2, … until the safe-state time has passed on the stand's clock.
+
+        The stand's clock, not a count of ticks: a wait without the scan may
+        take longer than asked. Twice the count the time allows is the limit
+        whatever the clock says, so that no stage waits for ever.
+        """
+        timeout_s = self.stand.safety.safe_state_timeout_s
+        deadline_s = self.stand_time_s + timeout_s
+        for count in range(2 * round(timeout_s / self._dt_s)):
+            if self.stand_time_s >= deadline_s - SAFING_CLOCK_TOLERANCE_S:
+                return
+            yield count
+
     def _unload_under_control(self) -> None:
         """Ramp the load to zero at the bounded unload rate under force control."""
-        timeout_ticks = round(self.stand.safety.safe_state_timeout_s / self._dt_s)
         hydraulic = self._hydraulic
         feedback = self._feedback("force")
         if hydraulic.mode != "force":
@@ -1373,7 +1387,7 @@ class Runner:
         self._motor.command = None
         if self._motor.enabled and self._motor.mode == "velocity":
             self._motor.target = 0.0
-        for _ in range(timeout_ticks):
+        for _ in self._within_safe_state_time():
             hydraulic.setpoint = limiter.toward(0.0)
             self._safing_tick(control=True)
             if self._blind:
@@ -1402,8 +1416,7 @@ class Runner:
             return
         self._drive_stopping = True
         self.io.drive.quick_stop()
-        timeout_ticks = round(self.stand.safety.safe_state_timeout_s / self._dt_s)
-        for _ in range(timeout_ticks):
+        for _ in self._within_safe_state_time():
             self._safing_tick(control=False)
             if self._blind:
                 self._drive = self.io.drive.sync()
@@ -1420,8 +1433,7 @@ class Runner:
         the drive back towards OPERATION ENABLED.
         """
         self.io.drive.quick_stop()
-        timeout_s = self.stand.safety.safe_state_timeout_s
-        for tick in range(round(timeout_s / self._dt_s)):
+        for tick in self._within_safe_state_time():
             self._safing_tick(control=False)
             if tick % self._can_every:
                 continue
@@ -1430,12 +1442,14 @@ class Runner:
             if self._drive.state not in DRIVE_STOPPING_STATES:
                 return
             self.io.drive.send(self._motor.target)
-        raise _SafingError(f"the drive was still {self._drive.state} after {timeout_s:g} s")
+        raise _SafingError(
+            f"the drive was still {self._drive.state}"
+            f" after {self.stand.safety.safe_state_timeout_s:g} s"
+        )
 
     def _wait_vented(self) -> None:
         """Wait until the pressure switch shows the supply vented, within the safe-state time."""
-        timeout_ticks = round(self.stand.safety.safe_state_timeout_s / self._dt_s)
-        for _ in range(timeout_ticks):
+        for _ in self._within_safe_state_time():
             if not self.io.read_interlocks().pressure_ok:
                 return
             self._safing_tick(control=False)

@@ -221,8 +221,12 @@ class StandIO(Protocol):
         """The safety chain and the cylinder coding plug."""
         ...
 
-    def wait_s(self, duration_s: float) -> None:
-        """Let time pass without reading a block: the safe state's wait when the scan is lost."""
+    def wait_s(self, duration_s: float) -> float:
+        """Let time pass without reading a block: the safe state's wait when the scan is lost.
+
+        Returns the time that really passed on the stand's clock (a sleep may overshoot).
+        """
+        ...
 
     def pace_realtime(self, on: bool) -> None:
         """Run at the wall clock's pace (the real stand always does; a held simulation too)."""

@@ -177,6 +177,7 @@ def build_sim_stand(
         overrun_s=lambda: world.tick_overrun_s,
         pace=world.pace_realtime,
         closers=[shut_down],
+        clock=lambda: world.time_s,
     )
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import sys
 import threading
+import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -322,6 +323,7 @@ class DriverStand:
         overrun_s: Callable[[], float] | None = None,
         pace: Callable[[bool], None] | None = None,
         closers: Sequence[Callable[[], None]] = (),
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.backend = backend
         self.stand = stand
@@ -340,6 +342,7 @@ class DriverStand:
         self._overrun_s = overrun_s
         self._pace = pace
         self._closers = list(closers)
+        self._clock = clock
         self._scans_per_tick = 1
         self._lines = stand.digital
         self._interlock_ports = sorted(
@@ -408,8 +411,10 @@ class DriverStand:
     def _state(self, ports: Mapping[str, int], line: DigitalLine) -> bool:
         return bool(self._field(ports, line)) == (line.active == "high")
 
-    def wait_s(self, duration_s: float) -> None:
+    def wait_s(self, duration_s: float) -> float:
+        before = self._clock()
         self.daq.port.wait_s(duration_s)
+        return self._clock() - before
 
     def pace_realtime(self, on: bool) -> None:
         if self._pace is not None:

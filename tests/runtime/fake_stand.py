@@ -253,8 +253,9 @@ class FakeStand:
     def pace_realtime(self, on: bool) -> None:
         self.paced = on
 
-    def wait_s(self, duration_s: float) -> None:
+    def wait_s(self, duration_s: float) -> float:
         self._advance(duration_s)
+        return duration_s
 
     def read_interlocks(self) -> InterlockInputs:
         estop_open = self.estop_open_at_s is not None and self.clock[0] >= self.estop_open_at_s

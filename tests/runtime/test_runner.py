@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import threading
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -371,6 +372,29 @@ def test_a_scan_lost_while_safing_still_waits_for_the_vent_on_the_interlock_line
     assert outcome.safe_time_s is not None and 0.015 < outcome.safe_time_s < 0.5
     assert fake.pressure_psi < 1500.0
     assert_safe(fake)
+
+
+def test_waits_without_the_scan_are_counted_as_long_as_they_really_took() -> None:
+    """A sleep that overshoots by half: the safe-state time still ends at 2 s of stand time."""
+    fake = FakeStand(STAND)
+    fake.read_error_at_s = 0.9
+    interlocks = fake.read_interlocks
+    fake.read_interlocks = lambda: replace(interlocks(), pressure_ok=True)  # type: ignore[method-assign]
+    waited: list[float] = []
+
+    def overshooting_wait(duration_s: float) -> float:
+        fake._advance(1.5 * duration_s)
+        waited.append(1.5 * duration_s)
+        return 1.5 * duration_s
+
+    fake.wait_s = overshooting_wait  # type: ignore[method-assign]
+    outcome = Runner(fake, STAND, ramp_hold_plan(), options()).execute()
+    safe = safe_event(outcome)
+    assert "not confirmed: supply vented (the pressure switch still showed pressure" in safe.message
+    timeout_s = STAND.safety.safe_state_timeout_s
+    # the vent's 1334 waits of 1.5 ms (not 2000, 3 s), and the few the stages before it took
+    assert timeout_s <= sum(waited) < timeout_s + 0.01
+    assert outcome.safe_time_s == pytest.approx(sum(waited), abs=0.01)
 
 
 def destructive_plan(with_gate: bool) -> Plan:
