@@ -490,6 +490,16 @@ class Cia402Driver:
             self._watch_controller(False)
         return feedback
 
+    def disable_over_sdo(self) -> str:
+        """Disable voltage by an SDO write of the controlword, for a drive without PDOs set up.
+
+        A start-up that failed leaves no cyclic exchange; a drive that an
+        earlier controller left enabled is still switched off this way.
+        Returns the state the statusword then shows.
+        """
+        self.node.sdo[0x6040].raw = 0
+        return self._state_name(self.node.sdo[0x6041].raw)
+
     # --- internals -------------------------------------------------------------------------
 
     def _end_stale_watch(self) -> None:

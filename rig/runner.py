@@ -23,7 +23,7 @@ import traceback
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import partial
-from typing import Any, Literal, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -366,8 +366,10 @@ class Runner:
         self._destructive_confirmed = False
         self._acquiring = False
         self._blind = False
-        #: Why the drive ended the run: it went silent, or it faulted and still answers.
-        self._drive_lost: Literal["silent", "faulted"] | None = None
+        #: The drive's failure ended the run; the tick no longer cycles it.
+        self._drive_lost = False
+        #: That drive was enabled and still answers: it is stopping its motor by itself.
+        self._drive_stops_itself = False
         #: The safe-state procedure has asked the drive to stop.
         self._drive_stopping = False
         self._ticks = 0
@@ -1279,8 +1281,9 @@ class Runner:
         try:
             self._event("info", "safing", "runner", f"making the stand safe: {cause}")
             if lost_device == "drive":
+                self._drive_stops_itself = self._motor.enabled and not lost_silent
                 self._motor.enabled = False  # the tick stops cycling a drive that failed
-                self._drive_lost = "silent" if lost_silent else "faulted"
+                self._drive_lost = True
             if not self._acquiring:
                 self._blind = True  # the run ended before its scan started: nothing to watch
             elif lost_device == "daq":
@@ -1402,14 +1405,15 @@ class Runner:
     def _stop_drive(self) -> None:
         """Quick stop, wait for the screw to stop, disable.
 
-        A drive that went silent is only told to disable. One that faulted,
-        or left OPERATION ENABLED by itself, stops the motor by its own fault
-        reaction or quick stop: the procedure watches that end (within the
-        safe-state time), then disables the drive.
+        A drive whose failure ended the run is only told to disable, unless
+        it was enabled and still answers: one that faulted, or left
+        OPERATION ENABLED by itself, stops the motor by its own fault
+        reaction or quick stop, and the procedure watches that end (within
+        the safe-state time) before it disables the drive.
         """
-        if self._drive_lost == "faulted":
-            self._watch_drive_stop()
-        if self._drive_lost is not None:
+        if self._drive_lost:
+            if self._drive_stops_itself:
+                self._watch_drive_stop()
             self.io.drive.disable()
             return
         if not self._motor.enabled:

@@ -50,6 +50,8 @@ _MODES = {
     "torque": OperatingMode.CYCLIC_SYNCHRONOUS_TORQUE,
 }
 TWO_PI = 2 * math.pi
+#: CiA 402 states with the power stage off.
+POWER_STAGE_OFF = ("SWITCH ON DISABLED", "NOT READY TO SWITCH ON", "FAULT")
 
 
 def channel_scale(channel: AnalogChannel) -> ChannelScale:
@@ -90,9 +92,11 @@ class DriveAdapter:
         self._peak_torque_nm = peak_torque_nm
         self._mode: MotorMode = "velocity"
         self._emergencies_taken = 0
+        self._started = False
 
     def start(self) -> None:
         self._call(self.driver.start)
+        self._started = True
 
     def enable(self, mode: MotorMode) -> None:
         self.set_mode(mode)
@@ -151,7 +155,12 @@ class DriveAdapter:
         self.driver.quick_stop()
 
     def disable(self) -> None:
-        self._call(self.driver.disable)
+        if self._started:
+            self._call(self.driver.disable)
+            return
+        state = self._call(self.driver.disable_over_sdo)  # no PDOs: the start-up failed
+        if state not in POWER_STAGE_OFF:
+            raise DeviceFaultError("drive", f"drive still {state} after a disable over SDO")
 
     def close(self) -> None:
         self.driver.close()

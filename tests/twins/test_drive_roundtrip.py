@@ -18,6 +18,7 @@ from sim_backend import Cia402DriveTwin, start_drive_twin
 from sim_backend.ports import DriveMode
 from sim_backend.twins.cia402_drive import DEFAULT_EDS, State
 from sim_backend.twins.inprocess_can import InProcessBus
+from tests.eds import eds_without_consumer_heartbeat
 from tests.twins.motor_double import MotorDouble
 
 _channels = itertools.count()
@@ -401,26 +402,11 @@ def test_enable_after_disable_watches_again_and_start_clears_a_stale_watch(stand
     stand.driver = restarted
 
 
-def _eds_without_consumer_heartbeat(tmp_path: Path) -> Path:
-    """The drive's EDS with object 0x1016 taken out."""
-    lines = DEFAULT_EDS.read_text().splitlines()
-    kept: list[str] = []
-    in_1016 = False
-    for line in lines:
-        if line.startswith("["):
-            in_1016 = line.startswith("[1016")
-        if not in_1016 and line.split("=")[-1] != "0x1016":
-            kept.append(line)
-    path = tmp_path / "no_1016.eds"
-    path.write_text("\n".join(kept) + "\n")
-    return path
-
-
 @pytest.mark.parametrize("side", ["driver's EDS", "drive"])
 def test_a_drive_without_a_consumer_heartbeat_is_refused_at_start_up(
     side: str, tmp_path: Path
 ) -> None:
-    eds = _eds_without_consumer_heartbeat(tmp_path)
+    eds = eds_without_consumer_heartbeat(tmp_path)
     master_bus, drive_bus = InProcessBus("no-1016"), InProcessBus("no-1016")
     twin = start_drive_twin(
         drive_bus, actuator=MotorDouble(), eds_path=eds if side == "drive" else DEFAULT_EDS
@@ -457,3 +443,22 @@ def test_a_drive_without_a_consumer_heartbeat_is_refused_at_start_up(
 def test_a_heartbeat_the_drive_cannot_watch_is_refused(params: dict[str, Any], field: str) -> None:
     with pytest.raises(ParameterError, match=field):
         Cia402Driver(InProcessBus("unused"), Cia402Params(eds_path=DEFAULT_EDS, **params))
+
+
+def test_a_drive_left_enabled_is_switched_off_over_sdo_when_start_up_fails(
+    stand: Stand, tmp_path: Path
+) -> None:
+    stand.driver.set_mode(OperatingMode.CYCLIC_SYNCHRONOUS_VELOCITY)
+    stand.driver.enable()
+    stand.driver.close()  # the controller dies with the drive enabled
+    assert stand.twin.state is State.OPERATION_ENABLED
+    successor = Cia402Driver(
+        stand.master_bus,
+        Cia402Params(eds_path=eds_without_consumer_heartbeat(tmp_path), sdo_timeout_s=2.0),
+    )
+    stand.driver = successor
+    with pytest.raises(DeviceProtocolError, match="0x1016"):
+        successor.start()
+    assert successor.disable_over_sdo() == "SWITCH ON DISABLED"
+    assert stand.twin.state is State.SWITCH_ON_DISABLED
+    assert stand.motor.commands[-1].mode is DriveMode.DISABLED
