@@ -62,8 +62,8 @@ HANDOFF_TICKS = 200
 PRESSURE_TIMEOUT_S = 5.0
 #: Drive speed under which a quick stop counts as finished, screw rev/s.
 STOPPED_SPEED_REV_S = 0.05
-#: Slack on the stand's clock when a safe-state stage checks its time, s.
-SAFING_CLOCK_TOLERANCE_S = 1e-9
+#: Slack on the stand's clock when a time is compared with a limit, s.
+CLOCK_TOLERANCE_S = 1e-9
 #: CiA 402 states in which a drive is stopping its motor by itself.
 DRIVE_STOPPING_STATES = ("FAULT REACTION ACTIVE", "QUICK STOP ACTIVE")
 #: Force within which an unload counts as finished, as a fraction of the frame rating.
@@ -298,13 +298,14 @@ class Runner:
         self._column = {name: index for index, name in enumerate(self.signals)}
         self._dt_s = 1.0 / options.control_rate_hz
         self._can_every = max(1, round(options.control_rate_hz / options.can_cycle_rate_hz))
-        #: Ticks between changes of the watchdog relay's line, four per drop-out time (0: none).
-        self._pulse_every = (
-            max(1, int(stand.safety.controller_watchdog_timeout_s / 4 / self._dt_s))
+        #: Stand time between changes of the watchdog relay's line: four per drop-out time.
+        self._pulse_period_s = (
+            stand.safety.controller_watchdog_timeout_s / 4
             if CONTROLLER_OK_LINE in stand.digital
-            else 0
+            else None
         )
         self._pulse_high = False
+        self._last_pulse_s = -math.inf
         self._watchdog = Watchdog(options.late_tick_threshold)
         self._lateness = TickLateness() if options.paced else None
         errors = stand.safety.errors
@@ -833,12 +834,24 @@ class Runner:
             self._control(t_s)
         if self._motor.enabled and self._ticks % self._can_every == 0:
             self.io.drive.send(self._motor.target)
-        if self._pulse_every and self._ticks % self._pulse_every == 0:
-            self._pulse_high = not self._pulse_high
-            self.io.set_lines(controller_ok=self._pulse_high)
+        if self._pulse_period_s is not None:
+            self._pulse_watchdog_relay(self._pulse_period_s)
         if self._lateness is not None:
             self._lateness.tick_done(t_s)
         self._record_tick(t_s, block)
+
+    def _pulse_watchdog_relay(self, period_s: float) -> None:
+        """Change the relay's line once a pulse period has passed on the stand's clock.
+
+        By the clock, not by ticks: a loop that runs late but still runs keeps
+        the relay closed (the lateness watchdog deals with it); one that stops
+        lets it drop out.
+        """
+        now_s = self.stand_time_s
+        if now_s - self._last_pulse_s >= period_s - CLOCK_TOLERANCE_S:
+            self._pulse_high = not self._pulse_high
+            self.io.set_lines(controller_ok=self._pulse_high)
+            self._last_pulse_s = now_s
 
     def _log_emergencies(self) -> None:
         """Each emergency message the drive sent, as a warning event (a reset as info)."""
@@ -1372,7 +1385,7 @@ class Runner:
         timeout_s = self.stand.safety.safe_state_timeout_s
         deadline_s = self.stand_time_s + timeout_s
         for count in range(2 * round(timeout_s / self._dt_s)):
-            if self.stand_time_s >= deadline_s - SAFING_CLOCK_TOLERANCE_S:
+            if self.stand_time_s >= deadline_s - CLOCK_TOLERANCE_S:
                 return
             yield count
 

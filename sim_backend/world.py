@@ -174,7 +174,7 @@ class World:
                 volts = self.plant.advance_sampled(n_scans, scan_period_s)
             else:  # the relay drops out between two scans of this block
                 scans_s = (drop_s - self.time_s) / scan_period_s
-                before = min(n_scans, max(0, math.ceil(scans_s - 1e-9)))
+                before = min(n_scans, max(0, math.ceil(scans_s - 1e-6)))
                 first = self.plant.advance_sampled(before, scan_period_s)
                 self._drop_relay()
                 rest = self.plant.advance_sampled(n_scans - before, scan_period_s)

@@ -487,8 +487,10 @@ def test_the_loop_pulses_the_watchdog_relay_four_times_per_drop_out_time() -> No
     outcome = Runner(fake, STAND, ramp_hold_plan(), options()).execute()
     assert outcome.status == "completed"
     gaps = np.diff(changes)
-    assert gaps.max() == pytest.approx(0.012, abs=1e-6)  # 50 ms / 4, in whole 1 ms ticks
-    assert len(changes) == pytest.approx(outcome.sim_time_s / 0.012, abs=2)
+    # 50 ms / 4 = 12.5 ms of stand time: the 1 ms tick that first reaches it, 13 ms apart
+    assert gaps.min() == pytest.approx(0.013, abs=1e-6)
+    assert gaps.max() == pytest.approx(0.013, abs=1e-6)
+    assert len(changes) == pytest.approx(outcome.sim_time_s / 0.013, abs=2)
 
 
 def test_a_stand_without_the_watchdog_line_pulses_nothing() -> None:
