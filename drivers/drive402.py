@@ -55,12 +55,11 @@ from canopen.profiles.p402 import BaseNode402, State402
 from canopen.sdo import SdoAbortedError, SdoCommunicationError
 
 from drivers.errors import DeviceProtocolError, DeviceSilentError, DriveFaultError, ParameterError
+from drivers.heartbeat_time import heartbeat_time_problem
 from drivers.transports.can_bus import attach_network
 
 PROFILE_402 = 0x0192
 TWO_PI = 2.0 * math.pi
-#: The longest consumer heartbeat time 0x1016 holds (16 bits of ms).
-MAX_HEARTBEAT_TIME_MS = 0xFFFF
 #: The NMT state byte of the controller's heartbeat.
 HEARTBEAT_OPERATIONAL = 0x05
 
@@ -185,13 +184,9 @@ class Cia402Driver:
                 f" got {params.controller_node_id}",
             )
         timeout_s = params.controller_heartbeat_timeout_s
-        shortest_ms = shortest_heartbeat_time_ms(params.cycle_period_s)
-        if timeout_s != 0 and not shortest_ms <= round(timeout_s * 1000) <= MAX_HEARTBEAT_TIME_MS:
-            raise ParameterError(
-                "controller_heartbeat_timeout_s",
-                f"expected 0 (not watched) or {shortest_ms} ms (two cycles, whole ms)"
-                f" to {MAX_HEARTBEAT_TIME_MS} ms, got {timeout_s * 1e3:g} ms",
-            )
+        problem = heartbeat_time_problem(timeout_s, params.cycle_period_s)
+        if problem is not None:
+            raise ParameterError("controller_heartbeat_timeout_s", problem)
         self.bus = bus
         self.params = params
         self.name = name
@@ -642,11 +637,6 @@ class Cia402Driver:
         record = EmcyRecord(entry.code, entry.register, entry.get_desc())
         self.emergencies.append(record)
         self._new_emcy.append(record)
-
-
-def shortest_heartbeat_time_ms(cycle_period_s: float) -> int:
-    """The shortest consumer heartbeat time worth setting: two cycles, in whole ms (at least 1)."""
-    return max(1, math.ceil(round(2 * cycle_period_s * 1000, 9)))
 
 
 def _struct_code(entry: object) -> str:

@@ -28,6 +28,7 @@ from pydantic import (
     model_validator,
 )
 
+from drivers.heartbeat_time import heartbeat_time_problem
 from rig.errors import RigInputError
 from rig.units import QuantityError, describe, is_unit, parse_quantity
 
@@ -530,8 +531,6 @@ class Dda06Device(_Model):
 
 #: The output line that pulses the watchdog relay of the pump and unload-valve supply.
 CONTROLLER_OK_LINE = "controller_ok"
-#: The longest consumer heartbeat time a CANopen drive holds (0x1016 keeps 16 bits of ms).
-MAX_HEARTBEAT_TIME_MS = 0xFFFF
 #: Abort connection option codes (0x6007) by the name the stand config gives them.
 LOST_MASTER_REACTIONS = {"none": 0, "fault": 1, "disable": 2, "quick-stop": 3}
 
@@ -1208,18 +1207,12 @@ def _check_devices(config: StandConfig, add: Callable[[str, str], None]) -> None
 def _check_lost_master_timeout(
     config: StandConfig, name: str, device: Cia402Device, add: Callable[[str, str], None]
 ) -> None:
-    """0 s, or whole ms from two CAN cycles (a heartbeat goes out once a cycle at most) up.
-
-    The drive holds the time in whole milliseconds, so the rounded value is checked.
-    """
-    timeout_s = device.lost_master_timeout_s
-    shortest_ms = max(1, math.ceil(round(2000.0 / config.acquisition.can_cycle_rate_hz, 9)))
-    if timeout_s != 0 and not shortest_ms <= round(timeout_s * 1000) <= MAX_HEARTBEAT_TIME_MS:
-        add(
-            f"devices.{name}.lost_master_timeout",
-            f"expected 0 s (not watched) or {shortest_ms} ms (two CAN cycles, whole ms)"
-            f" to {MAX_HEARTBEAT_TIME_MS} ms, got {timeout_s * 1e3:g} ms",
-        )
+    """By the driver's rule: 0 s, or whole ms from two CAN cycles up to 16 bits of ms."""
+    problem = heartbeat_time_problem(
+        device.lost_master_timeout_s, 1.0 / config.acquisition.can_cycle_rate_hz, "CAN cycles"
+    )
+    if problem is not None:
+        add(f"devices.{name}.lost_master_timeout", problem)
 
 
 def _check_channels(config: StandConfig, add: Callable[[str, str], None]) -> None:
