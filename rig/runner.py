@@ -367,6 +367,10 @@ class Runner:
         self._destructive_confirmed = False
         self._acquiring = False
         self._blind = False
+        #: The drive is started and not enabled: the tick still cycles it (SYNC and its
+        #: TPDOs), so a drive that falls silent or faults is found in any plan, and the
+        #: drive's channels in the log are readings. The safe-state procedure takes it over.
+        self._drive_idle_watch = False
         #: The drive's failure ended the run; the tick no longer cycles it.
         self._drive_lost = False
         #: That drive was enabled and still answers: it is stopping its motor by itself.
@@ -483,7 +487,9 @@ class Runner:
             if ending.kind != "logged":
                 self._event("warning", ending.kind, "runner", cause)
         except (DeviceSilentError, DeviceFaultError) as exc:
-            status, cause, interlock = "tripped", str(exc), True
+            # a drive lost while disabled leaves the load under control: it is unloaded so
+            status, cause = "tripped", str(exc)
+            interlock = exc.device != "drive" or self._motor.enabled
             lost_device, lost_silent = exc.device, isinstance(exc, DeviceSilentError)
             self._event("trip", "device", exc.device, cause)
         except Exception as exc:
@@ -535,6 +541,7 @@ class Runner:
         self.io.start_acquisition()
         self._acquiring = True
         self.io.drive.start()
+        self._drive_idle_watch = True
         self._settle(0.05)
         for index, step in enumerate(self.plan.preflight):
             self._run_step(-1 - index, step)
@@ -813,18 +820,8 @@ class Runner:
         low[:n_analog] = values.min(axis=0)
         high[:n_analog] = values.max(axis=0)
         self._last_values[:n_analog] = values[-1]
-        if self._motor.enabled and self._ticks % self._can_every == 0:
-            self._drive = self.io.drive.sync()
-            self._drive_values()
-            self._log_emergencies()
-            if self._drive.fault:
-                raise DeviceFaultError(
-                    "drive", f"drive in fault, error code 0x{self._drive.error_code:04X}"
-                )
-            if self._drive.state != "OPERATION ENABLED" and not self._drive_stopping:
-                raise DeviceFaultError(
-                    "drive", f"drive left OPERATION ENABLED by itself: now {self._drive.state}"
-                )
+        if self._ticks % self._can_every == 0 and (self._motor.enabled or self._drive_idle_watch):
+            self._read_drive()
         self._derived_values()
         low[n_analog:] = self._last_values[n_analog:]
         high[n_analog:] = self._last_values[n_analog:]
@@ -839,6 +836,24 @@ class Runner:
         if self._lateness is not None:
             self._lateness.tick_done(t_s)
         self._record_tick(t_s, block)
+
+    def _read_drive(self) -> None:
+        """One CAN cycle's reading; a fault, or leaving OPERATION ENABLED unasked, trips."""
+        self._drive = self.io.drive.sync()
+        self._drive_values()
+        self._log_emergencies()
+        if self._drive.fault:
+            raise DeviceFaultError(
+                "drive", f"drive in fault, error code 0x{self._drive.error_code:04X}"
+            )
+        if (
+            self._motor.enabled
+            and self._drive.state != "OPERATION ENABLED"
+            and not self._drive_stopping
+        ):
+            raise DeviceFaultError(
+                "drive", f"drive left OPERATION ENABLED by itself: now {self._drive.state}"
+            )
 
     def _pulse_watchdog_relay(self, period_s: float) -> None:
         """Change the relay's line once a pulse period has passed on the stand's clock.
@@ -1287,6 +1302,7 @@ class Runner:
         `lost_silent` says it stopped answering (rather than reporting a fault).
         """
         start = self.stand_time_s
+        self._drive_idle_watch = False
         if self.machine.can("safe"):
             self.machine.fire("safe")
         done: list[str] = []

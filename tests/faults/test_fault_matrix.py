@@ -112,3 +112,27 @@ def test_a_faulted_drive_is_watched_through_its_fault_reaction_then_disabled(
     (safe,) = [event for event in result.events if event.kind == "safe"]
     assert safe.severity == "info" and "drive disabled" in safe.message, safe.message
     assert not [e for e in result.events if e.kind == "safing" and e.severity == "error"]
+
+
+@pytest.mark.parametrize("spec", ["can-silence@3.5", "drive-fault@3.5"])
+def test_a_drive_the_plan_leaves_disabled_is_still_watched(spec: str, tmp_path: Path) -> None:
+    """The motor stays off with the stiff arm in the screw's place; losing the drive trips.
+
+    The load does not depend on the drive, so it is unloaded under control.
+    """
+    request = RunRequest(
+        "stiff_arm",
+        overrides=("cycles=1",),
+        out_dir=str(tmp_path),
+        seed=3,
+        faults=(spec,),
+        yes=True,
+    )
+    result = run(request)
+    assert result.status == "tripped" and exit_status(result.status) == 1
+    (trip,) = [event for event in result.events if event.severity == "trip"]
+    assert (trip.kind, trip.source) == ("device", "drive")
+    assert trip.t_s == pytest.approx(3.5, abs=2e-3)
+    (safe,) = [event for event in result.events if event.kind == "safe"]
+    assert "controlled unload" in safe.message and "supply vented" in safe.message, safe.message
+    assert 0 <= safe_after(result, 3.5) <= 1.0

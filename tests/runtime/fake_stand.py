@@ -62,7 +62,7 @@ class FakeDrive:
         if own_stop and not self.quick_stopping:
             self.quick_stopping = True
             self.emergencies.append("EMCY 0x8130 heartbeat (error register 0x11)")
-        state = "OPERATION ENABLED"
+        state = "OPERATION ENABLED" if self.enabled else "SWITCH ON DISABLED"
         if fault:
             state = "FAULT"
         elif own_stop:

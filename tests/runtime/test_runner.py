@@ -25,7 +25,7 @@ from rig.sequence import (
     ramp,
     set_device,
 )
-from rig.stand import DeviceSilentError
+from rig.stand import DeviceSilentError, DriveReading
 from rig.waveforms import Hold, Sine
 from tests.runtime.fake_stand import FakeStand
 
@@ -358,6 +358,55 @@ def test_a_silent_drive_is_left_unconfirmed_and_the_supply_still_vents() -> None
     assert fake.pressure_psi < 1500.0
     assert fake.valve_current_a == 0.0
     assert not fake.lines["pump_run"] and not fake.lines["unload_valve"]
+
+
+def hydraulics_only(plan: Plan) -> Plan:
+    return replace(plan, uses_motor=False)
+
+
+@pytest.mark.parametrize("loss", ["silent", "fault"])
+def test_a_drive_lost_while_disabled_trips_and_the_load_is_unloaded_under_control(
+    loss: str,
+) -> None:
+    fake = FakeStand(STAND)
+    setattr(fake.drive, f"{loss}_at_s", 1.0)
+    outcome = Runner(fake, STAND, hydraulics_only(ramp_hold_plan()), options()).execute()
+    assert outcome.status == "tripped"
+    (trip,) = [event for event in outcome.events if event.severity == "trip"]
+    assert trip.source == "drive" and trip.t_s == pytest.approx(1.0, abs=2e-3)
+    safe = safe_event(outcome)
+    # the load stayed under control: it is ramped down, not held by a nulled valve
+    assert "controlled unload" in safe.message and "supply vented" in safe.message
+    assert fake.valve_current_a == 0.0
+    assert not fake.lines["pump_run"] and not fake.lines["unload_valve"]
+
+
+def test_a_drive_lost_while_enabled_nulls_the_valve_at_once() -> None:
+    fake = FakeStand(STAND)
+    fake.drive.silent_at_s = 1.0
+    outcome = Runner(fake, STAND, ramp_hold_plan(), options()).execute()
+    assert "controlled unload" not in safe_event(outcome).message
+
+
+def test_a_disabled_drive_is_read_every_can_cycle_into_the_log() -> None:
+    fake = FakeStand(STAND)
+    readings: list[str] = []
+    sync = fake.drive.sync
+
+    def counted_sync() -> DriveReading:
+        reading = sync()
+        readings.append(reading.state)
+        return reading
+
+    fake.drive.sync = counted_sync  # type: ignore[method-assign]
+    runner = Runner(fake, STAND, hydraulics_only(ramp_hold_plan()), options())
+    outcome = runner.execute()
+    assert outcome.status == "completed"
+    assert set(readings) == {"SWITCH ON DISABLED"}
+    # one reading per tick (the CAN cycle runs at the control rate) from the drive's start
+    # until the safe-state procedure takes the drive over
+    (safing,) = [event for event in outcome.events if event.kind == "safing"]
+    assert len(readings) == pytest.approx(safing.t_s * 1000.0, abs=2)
 
 
 def test_a_scan_lost_while_safing_still_waits_for_the_vent_on_the_interlock_lines() -> None:
