@@ -350,8 +350,10 @@ class Runner:
         self._next_poll_s = 0.0
         self._saturated_reported: set[int] = set()
         self._pending_trips: list[Trip] = []
-        self._global_detectors = [self._detector(d) for d in stand.safety.limits.values()]
-        self._limits = LimitBank(self._global_detectors)
+        #: The stand's limits, watched from arming to the end of a controlled unload.
+        self._stand_limits = LimitBank([self._detector(d) for d in stand.safety.limits.values()])
+        #: The running step's own limits.
+        self._step_limits = LimitBank([])
         self._controllers: dict[tuple[str, str], Pidf] = {}
         self._hydraulic = _Hydraulic()
         self._motor = _Motor()
@@ -375,6 +377,12 @@ class Runner:
         self._drive_lost = False
         #: That drive was enabled and still answers: it is stopping its motor by itself.
         self._drive_stops_itself = False
+        #: The controlled unload of the safe-state procedure is under way (its limits watched).
+        self._unloading = False
+        #: The supply was up when the unload began: losing it now is an interlock.
+        self._unloading_under_pressure = False
+        #: What the safety checks found during the unload, each logged once.
+        self._unload_findings: set[str] = set()
         #: The safe-state procedure has asked the drive to stop.
         self._drive_stopping = False
         self._ticks = 0
@@ -496,6 +504,13 @@ class Runner:
             status, cause, interlock = "aborted", f"{type(exc).__name__}: {exc}", True
             where = traceback.format_exception_only(type(exc), exc)[-1].strip()
             self._event("error", "exception", "runner", f"stand made safe after: {where}")
+        except BaseException as exc:  # KeyboardInterrupt, SystemExit: the stand first, then go on
+            cause = f"{type(exc).__name__} ({exc})" if str(exc) else type(exc).__name__
+            self._event("error", "exception", "runner", f"stand made safe after: {cause}")
+            self._finish_step("aborted")
+            self._make_safe(cause, interlock=True, tripped=True)
+            self._final_handoff()
+            raise
         self._finish_step(status if status != "completed" else None)
         self._make_safe(
             cause,
@@ -507,10 +522,7 @@ class Runner:
         lateness = self._lateness.summary() if self._lateness is not None else None
         if lateness is not None:
             self._event("info", "timing", "runner", lateness.text())
-        try:
-            self._handoff(force=True)
-        except Exception as exc:
-            self._event("error", "recording", "runner", f"last hand-off failed: {exc}")
+        self._final_handoff()
         return RunOutcome(
             status=status,
             sim_time_s=self.time_s,
@@ -522,6 +534,12 @@ class Runner:
             achieved_scan_rate_hz=self._scan_rate_hz,
             tick_lateness=lateness,
         )
+
+    def _final_handoff(self) -> None:
+        try:
+            self._handoff(force=True)
+        except Exception as exc:
+            self._event("error", "recording", "runner", f"last hand-off failed: {exc}")
 
     # --- set-up and arming --------------------------------------------------------------------
 
@@ -608,8 +626,10 @@ class Runner:
         record = StepRecord(index, step.name, step.kind.value, step.level, self.time_s)
         self._current_step = record
         self.steps.append(record)
-        for sink in self.sinks:
-            sink.step_started(index, step.name, step.kind.value, record.t_start_s)
+        self._tell_sinks(
+            "step start",
+            lambda sink: sink.step_started(index, step.name, step.kind.value, record.t_start_s),
+        )
         if self.progress is not None:
             self.progress(self.time_s, step.name)
         if step.kind is not StepKind.GATE:
@@ -631,8 +651,10 @@ class Runner:
             return
         record.t_end_s = self.time_s
         record.outcome = outcome or "completed"
-        for sink in self.sinks:
-            sink.step_finished(record.index, record.t_end_s, record.outcome)
+        self._tell_sinks(
+            "step end",
+            lambda sink: sink.step_finished(record.index, record.t_end_s, record.outcome),
+        )
         self._flush_cycles()
         self._current_step = None
 
@@ -645,9 +667,7 @@ class Runner:
             self._engage_hydraulic(step.hydraulic)
         if step.motor is not None:
             self._engage_motor(step.motor)
-        self._limits = LimitBank(
-            self._global_detectors + [self._step_detector(limit) for limit in step.limits]
-        )
+        self._step_limits = LimitBank([self._step_detector(limit) for limit in step.limits])
         if step.cycles_channel and step.cycle_period_s:
             self._cycle_state = {
                 "name": step.name,
@@ -673,7 +693,7 @@ class Runner:
         self._hydraulic.command = None
         if step.motor is not None:
             self._motor_hold()
-        self._limits = LimitBank(self._global_detectors)
+        self._step_limits = LimitBank([])
         return outcome
 
     def _motor_hold(self) -> None:
@@ -926,22 +946,27 @@ class Runner:
         rows = np.array(state["rows"])
         channel = state["channel"]
         units = self._units(channel)
-        self.cycle_sink.cycles(
-            state["name"],
-            rows[:, 0].astype(int),
-            rows[:, 1],
-            rows[:, 2],
-            rows[:, 3],
-            units=units,
-            channel=channel,
-        )
+        try:
+            self.cycle_sink.cycles(
+                state["name"],
+                rows[:, 0].astype(int),
+                rows[:, 1],
+                rows[:, 2],
+                rows[:, 3],
+                units=units,
+                channel=channel,
+            )
+        except Exception as exc:  # a failed log must never keep the stand from its safe state
+            self._not_recorded("cycles", exc)
 
     # --- safety in the tick -------------------------------------------------------------------
 
     def _safety(self, t_s: float, low: np.ndarray, high: np.ndarray, block: AnalogBlock) -> None:
         if self.machine.state is RunState.SAFING:
+            if self._unloading:
+                self._safety_while_unloading(t_s, low, high, block)
             return
-        trips = self._limits.check(low, high, t_s)
+        trips = self._stand_limits.check(low, high, t_s) + self._step_limits.check(low, high, t_s)
         inputs = self.io.read_interlocks()
         running = self.machine.state in (RunState.RUNNING, RunState.HOLDING)
         if running:
@@ -973,6 +998,36 @@ class Runner:
             self._hold_reason = worst.message
             return
         raise _StopRunError("tripped", worst.message, worst.action == "interlock", "logged")
+
+    def _safety_while_unloading(
+        self, t_s: float, low: np.ndarray, high: np.ndarray, block: AnalogBlock
+    ) -> None:
+        """A controlled unload still answers to the stand's limits and the safety chain.
+
+        Each new finding is logged; one whose action is an interlock (the
+        chain opening, a sensor at its rail, the load past its interlock
+        limit, a loop that no longer follows) ends the unload, so the valve
+        is nulled and the pump unloaded at once.
+        """
+        trips = self._stand_limits.check(low, high, t_s)
+        chain = _chain_trips(self.io.read_interlocks(), t_s)
+        trips += [t for t in chain if t.kind != "pressure" or self._unloading_under_pressure]
+        if block.saturated.any():
+            trips += self._saturation_trips(block.saturated, t_s)
+        trips += self._pending_trips
+        self._pending_trips = []
+        new = [trip for trip in trips if trip.message not in self._unload_findings]
+        for trip in new:
+            self._unload_findings.add(trip.message)
+            self._event(
+                "warning" if trip.action == "indicate" else "trip",
+                trip.kind,
+                trip.source,
+                f"during the unload: {trip.message}",
+            )
+        interlock = next((trip for trip in trips if trip.action == "interlock"), None)
+        if interlock is not None:
+            raise _UnloadInterlockError(f"interlock during the unload: {interlock.message}")
 
     def _saturation_trips(self, saturated: np.ndarray, t_s: float) -> list[Trip]:
         trips = []
@@ -1087,7 +1142,7 @@ class Runner:
             feedback = self._feedback(hydraulic.mode)
             self._valve_current_a = controller.update(hydraulic.setpoint, feedback, hydraulic.rate)
             self.io.set_valve_current(self._valve_current_a)
-            if self.machine.state is not RunState.SAFING:
+            if self.machine.state is not RunState.SAFING or self._unloading:
                 self._watch_errors(hydraulic.setpoint - feedback, t_s)
         motor = self._motor
         if motor.command is not None and not hydraulic.frozen:
@@ -1222,13 +1277,26 @@ class Runner:
     ) -> None:
         event = Event(self.stand_time_s if t_s is None else t_s, severity, kind, source, message)
         self.events.append(event)
+        self._tell_sinks(
+            "event", lambda sink: sink.event(event.t_s, severity, kind, source, message)
+        )
+
+    def _tell_sinks(self, what: str, call: Callable[[Sink], None]) -> None:
+        """Pass an event or a step boundary to each sink; one that fails is noted, not raised.
+
+        A failed log must never keep the stand from its safe state; the samples
+        that can no longer be handed over end the run (in the tick's hand-off).
+        """
         for sink in self.sinks:
             try:
-                sink.event(event.t_s, severity, kind, source, message)
-            except Exception as exc:  # a failed log must never keep the stand from its safe state
-                self.events.append(
-                    Event(event.t_s, "error", "recording", "runner", f"event not recorded: {exc}")
-                )
+                call(sink)
+            except Exception as exc:
+                self._not_recorded(what, exc)
+
+    def _not_recorded(self, what: str, exc: Exception) -> None:
+        self.events.append(
+            Event(self.stand_time_s, "error", "recording", "runner", f"{what} not recorded: {exc}")
+        )
 
     def _units(self, signal: str) -> str:
         if signal in self.stand.channels:
@@ -1322,12 +1390,16 @@ class Runner:
             # valve to null and pump unloaded: after a controlled unload, or at once on an
             # interlock, a stuck valve or a lost loop, whatever the drive does next
             self._stage("valve null", self._valve_null, done, unconfirmed)
-            self._stage(
-                "pump unloaded",
-                lambda: self.io.set_lines(unload_valve=False, pump_run=False, beacon=tripped),
-                done,
-                unconfirmed,
-            )
+
+            def unload_pump() -> None:
+                self.io.set_lines(unload_valve=False, pump_run=False, beacon=tripped)
+
+            unloaded = self._stage("pump unloaded", unload_pump, done, unconfirmed)
+            # at once, not after the vent wait: the supply cannot vent with the pump loaded
+            if not unloaded and self._stage(
+                "pump unloaded at the second try", unload_pump, done, unconfirmed
+            ):
+                unconfirmed.pop()
             self._stage("drive disabled", self._stop_drive, done, unconfirmed)
             self._stage("supply vented", self._wait_vented, done, unconfirmed)
         except Exception as exc:
@@ -1354,15 +1426,16 @@ class Runner:
 
     def _stage(
         self, name: str, action: Callable[[], None], done: list[str], unconfirmed: list[str]
-    ) -> None:
-        """One stage of the safe-state procedure: done, or logged and listed as unconfirmed."""
+    ) -> bool:
+        """One stage of the safe-state procedure: done (True), or logged and listed unconfirmed."""
         try:
             action()
         except Exception as exc:
             self._event("error", "safing", "runner", f"not confirmed, {name}: {exc}")
             unconfirmed.append(f"{name} ({exc})")
-        else:
-            done.append(name)
+            return False
+        done.append(name)
+        return True
 
     def _safing_tick(self, control: bool) -> None:
         """A tick of the safe-state procedure; if the tick itself fails, wait without it.
@@ -1374,6 +1447,8 @@ class Runner:
             try:
                 self._tick(control=control)
                 return
+            except _UnloadInterlockError:
+                raise
             except Exception as exc:
                 self._go_blind(f"a tick failed while safing ({exc})")
         self._unscanned_s += self.io.wait_s(self._dt_s)
@@ -1419,13 +1494,19 @@ class Runner:
         self._motor.command = None
         if self._motor.enabled and self._motor.mode == "velocity":
             self._motor.target = 0.0
-        for _ in self._within_safe_state_time():
-            hydraulic.setpoint = limiter.toward(0.0)
-            self._safing_tick(control=True)
-            if self._blind:
-                raise _SafingError("the scan was lost during the unload")
-            if limiter.reached(0.0) and abs(self._feedback("force")) < band:
-                return
+        self._force_error.reset()
+        self._unloading = True
+        self._unloading_under_pressure = self.io.read_interlocks().pressure_ok
+        try:
+            for _ in self._within_safe_state_time():
+                hydraulic.setpoint = limiter.toward(0.0)
+                self._safing_tick(control=True)
+                if self._blind:
+                    raise _SafingError("the scan was lost during the unload")
+                if limiter.reached(0.0) and abs(self._feedback("force")) < band:
+                    return
+        finally:
+            self._unloading = False
         raise _SafingError(
             f"the load was still {self._feedback('force') / self._to_n:.0f} lbf"
             f" after {self.stand.safety.safe_state_timeout_s:g} s"
@@ -1517,6 +1598,10 @@ class Runner:
 
 class _SafingError(RuntimeError):
     """A stage of the safe-state procedure that did not reach its end state in time."""
+
+
+class _UnloadInterlockError(_SafingError):
+    """An interlock during the controlled unload: the unload gives way to valve null."""
 
 
 CONTROL_COLUMNS = (

@@ -108,6 +108,118 @@ def test_step_limit_stop_unloads_at_bounded_rate() -> None:
     assert unloading[-1, 1] / LBF < 0.01 * 100_000, "and ends unloaded"
 
 
+def terminated_at(fake: FakeStand, runner: Runner, t_s: float) -> None:
+    """SIGTERM once the stand's clock reaches `t_s` (the hold at 20 kip)."""
+    original = fake.read_block
+
+    def read_block():  # type: ignore[no-untyped-def]
+        if fake.clock[0] >= t_s:
+            runner.terminate()
+        return original()
+
+    fake.read_block = read_block  # type: ignore[method-assign]
+
+
+def unload_started_s(outcome: RunOutcome) -> float:
+    return next(event.t_s for event in outcome.events if event.kind == "safing")
+
+
+def test_a_valve_that_sticks_during_the_unload_ends_it_on_the_loop_error() -> None:
+    fake = FakeStand(STAND)
+    runner = Runner(fake, STAND, ramp_hold_plan(), options())
+    terminated_at(fake, runner, 1.2)
+    fake.valve_stuck_at_s = 1.21  # the load stays at 20 kip whatever the valve is told
+    outcome = runner.execute()
+    assert outcome.status == "aborted"
+    (finding,) = [e for e in outcome.events if e.message.startswith("during the unload")]
+    assert finding.severity == "trip" and "force loop error" in finding.message
+    safe = safe_event(outcome)
+    assert safe.severity == "warning"
+    assert "not confirmed: controlled unload (interlock during the unload" in safe.message
+    # the loop error's 0.2 s, then valve null and the vent; not the 2 s unload time-out
+    assert outcome.safe_time_s is not None and 0.2 < outcome.safe_time_s < 0.5
+    assert_safe(fake)
+
+
+def test_an_estop_during_the_unload_nulls_the_valve_on_that_scan() -> None:
+    fake = FakeStand(STAND)
+    runner = Runner(fake, STAND, ramp_hold_plan(), options())
+    terminated_at(fake, runner, 1.2)
+    fake.estop_open_at_s = 1.25
+    outcome = runner.execute()
+    assert unload_started_s(outcome) < 1.25
+    (finding,) = [e for e in outcome.events if e.message.startswith("during the unload")]
+    assert finding.kind == "estop" and finding.t_s == pytest.approx(1.25, abs=2e-3)
+    assert "interlock during the unload: e-stop chain opened" in safe_event(outcome).message
+    after_estop = [f for t, f in fake.force_history if t >= 1.25 + 2e-3]
+    assert max(after_estop) == pytest.approx(after_estop[0]), "the valve is nulled: no more unload"
+    assert_safe(fake)
+
+
+def test_a_pump_unload_that_fails_once_is_tried_again_at_once() -> None:
+    fake = FakeStand(STAND)
+    fake.estop_open_at_s = 1.0
+    original = fake.set_lines
+    failures = {"left": 1}
+
+    def set_lines(**states: bool) -> None:
+        if states.get("pump_run") is False and failures["left"]:
+            failures["left"] -= 1
+            raise OSError("DIO write failed")
+        original(**states)
+
+    fake.set_lines = set_lines  # type: ignore[method-assign]
+    outcome = Runner(fake, STAND, ramp_hold_plan(), options()).execute()
+    safe = safe_event(outcome)
+    assert "pump unloaded at the second try" in safe.message
+    assert safe.severity == "info", "the second try confirmed it"
+    assert outcome.safe_time_s is not None and outcome.safe_time_s < 0.1
+    assert_safe(fake)
+
+
+def test_a_keyboard_interrupt_inside_the_run_is_safed_then_raised() -> None:
+    fake = FakeStand(STAND)
+    runner = Runner(fake, STAND, ramp_hold_plan(), options())
+    original = fake.read_block
+
+    def read_block():  # type: ignore[no-untyped-def]
+        if fake.clock[0] >= 1.0 and runner.machine.state.name == "RUNNING":
+            raise KeyboardInterrupt
+        return original()
+
+    fake.read_block = read_block  # type: ignore[method-assign]
+    with pytest.raises(KeyboardInterrupt):
+        runner.execute()
+    assert any(e.kind == "safe" for e in runner.events)
+    assert_safe(fake)
+
+
+def test_step_events_that_a_broken_log_refuses_do_not_keep_the_stand_from_safe() -> None:
+    class RefusingLog:
+        def append(self, *args: object) -> None:
+            pass
+
+        def event(self, *args: object) -> None:
+            pass
+
+        def step_started(self, *args: object) -> None:
+            raise OSError(28, "No space left on device")
+
+        def step_finished(self, *args: object) -> None:
+            raise OSError(28, "No space left on device")
+
+    fake = FakeStand(STAND)
+    runner = Runner(fake, STAND, ramp_hold_plan(), options())
+    runner.sinks.append(RefusingLog())  # type: ignore[arg-type]
+    outcome = runner.execute()
+    assert outcome.status == "completed"
+    assert next(e.message for e in outcome.events if e.kind == "recording").startswith(
+        "step start not recorded"
+    )
+    assert safe_event(outcome).severity == "info"
+    assert_safe(fake)
+
+
 def test_a_completed_run_ends_with_the_beacon_off() -> None:
     fake = FakeStand(STAND)
     assert Runner(fake, STAND, ramp_hold_plan(), options()).execute().status == "completed"
