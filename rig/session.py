@@ -10,10 +10,12 @@ analysis of the run's own log stored in `/results`.
 from __future__ import annotations
 
 import gc
+import logging
 import math
 import os
 import signal
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
@@ -33,6 +35,9 @@ from rig.planning import Prepared, RunRequest, prepare, refuse_if_unsafe
 from rig.record import ChannelSpec, ClockedGroup, Panel, RunInfo, RunRecorder, append_results
 from rig.runner import CONTROL_COLUMNS, Event, Runner, RunOptions, RunOutcome
 from rig.stand import AnalogChannelInfo
+from rig.viewer import viewer_executable
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -94,14 +99,27 @@ def run(
     if not str(request.out_dir).strip():
         raise RigInputError("--out: expected a folder for the logs, got nothing")
     out_dir = Path(request.out_dir)
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise RigInputError(f"--out {out_dir}: cannot create the folder ({exc})") from None
+    if request.view and viewer_executable() is None:
+        raise RigInputError(
+            "--view: the Rerun viewer is not installed here (no `rerun` executable);"
+            " run without --view, the .rrd file is written either way"
+        )
+    created = _writable_folder(out_dir)
     wall_start = time.perf_counter()
-    io = build_stand(
-        stand, request.backend, seed=request.seed, faults=prepared.faults, realtime=request.realtime
-    )
+    try:
+        io = build_stand(
+            stand,
+            request.backend,
+            seed=request.seed,
+            faults=prepared.faults,
+            realtime=request.realtime,
+        )
+    except OSError as exc:
+        if created:
+            out_dir.rmdir()
+        raise RigInputError(
+            f"--backend {request.backend}: cannot open the stand's devices ({exc})"
+        ) from None
     try:
         options = RunOptions(
             backend=request.backend,
@@ -143,21 +161,34 @@ def run(
                 break
             except FileExistsError:
                 continue  # another run took the name between the check and the create
-        live = _live_view(rrd_path, run_id, groups, panels, request.view)
-        runner.sinks.extend([recorder, live])
-        runner.cycle_sink = recorder
-        for fault in prepared.faults:
-            recorder.event(
-                fault.time_s, "info", "fault-scheduled", "sim", f"fault {fault.text()} scheduled"
-            )
-        plan_warnings = [
-            Event(0.0, "warning", "preview", warning.step or "plan", warning.message)
-            for warning in prepared.check.warnings
-        ]
-        for warning in plan_warnings:
-            recorder.event(*astuple(warning))
-        with _signals_to(runner), _quiet_interpreter(options.paced):
-            outcome = runner.execute()
+            except OSError as exc:
+                raise RigInputError(f"--out {out_dir}: cannot create the log ({exc})") from None
+        live: LiveView | None = None
+        try:
+            live = _live_view(rrd_path, run_id, groups, panels, request.view)
+            runner.sinks.extend([recorder, live])
+            runner.cycle_sink = recorder
+            for fault in prepared.faults:
+                recorder.event(
+                    fault.time_s,
+                    "info",
+                    "fault-scheduled",
+                    "sim",
+                    f"fault {fault.text()} scheduled",
+                )
+            plan_warnings = [
+                Event(0.0, "warning", "preview", warning.step or "plan", warning.message)
+                for warning in prepared.check.warnings
+            ]
+            for warning in plan_warnings:
+                recorder.event(*astuple(warning))
+            with _signals_to(runner), _quiet_interpreter(options.paced):
+                outcome = runner.execute()
+        except BaseException:
+            # the stand is safe (the runner safes it before anything leaves it); close what
+            # was opened so that the log says the run was aborted, then let it go on
+            _close_outputs(recorder, live, "aborted")
+            raise
         for fault in prepared.faults:
             if fault.time_s > outcome.sim_time_s:
                 unfired = Event(
@@ -171,12 +202,15 @@ def run(
                 outcome.events.append(unfired)
                 recorder.event(*astuple(unfired))
         outcome.events[:0] = plan_warnings
-        recorder.close(outcome.status)
-        live.close()
+        recording_error = _close_outputs(recorder, live, outcome.status, outcome.events)
     finally:
         io.close()
-    results, analysis_error = _analyze(prepared, log_path, outcome)
-    append_results(log_path, results)
+    if recording_error is None:
+        results, analysis_error = _analyze(prepared, log_path, outcome)
+        results, analysis_error = _store_results(log_path, results, analysis_error, outcome)
+    else:
+        analysis_error = f"not analysed: {recording_error}"
+        results = {"analysis_error": analysis_error, "run_status": outcome.status}
     return RunResult(
         run_id=run_id,
         experiment=prepared.experiment.name,
@@ -201,17 +235,84 @@ def run(
     )
 
 
+def _writable_folder(out_dir: Path) -> bool:
+    """Make sure the logs can be written into `out_dir` (refused otherwise); True if made here."""
+    created = not out_dir.exists()
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out_dir):
+            pass
+    except OSError as exc:
+        raise RigInputError(f"--out {out_dir}: cannot write logs there ({exc})") from None
+    return created
+
+
+def _close_outputs(
+    recorder: RunRecorder, live: LiveView | None, status: str, events: list[Event] | None = None
+) -> str | None:
+    """Close the live view, then the log with its final status; why the log failed, if it did.
+
+    Each is closed on its own: a live view that failed does not keep the log
+    open, and the reason is added to `events` (the run's, as reported).
+    """
+    if live is not None:
+        try:
+            live.close()
+        except Exception as exc:
+            _log.warning("live view: could not close (%s)", exc)
+        if live.failure is not None and events is not None:
+            events.append(
+                Event(
+                    events[-1].t_s if events else 0.0,
+                    "warning",
+                    "live-view",
+                    "live view",
+                    f"the live view stopped during the run ({live.failure}); the log has it all",
+                )
+            )
+    try:
+        recorder.close(status)
+    except Exception as exc:
+        return f"the log is incomplete ({exc})"
+    return None
+
+
 def _analyze(
     prepared: Prepared, log_path: Path, outcome: RunOutcome
 ) -> tuple[dict[str, Any], str | None]:
-    """The experiment's analysis of its own log; a failure is reported, not raised."""
+    """The experiment's analysis of its own log; a failure is reported, not raised.
+
+    Ctrl-C during the analysis ends only the analysis: the run and its log
+    are complete, and `rig review` or the analysis can be run on it later.
+    """
     try:
         results = dict(prepared.experiment.analyze(log_path, prepared.params, prepared.stand))
-    except Exception as exc:
-        message = f"{type(exc).__name__}: {exc}"
+    except (Exception, KeyboardInterrupt) as exc:
+        message = (
+            "interrupted (Ctrl-C)"
+            if isinstance(exc, KeyboardInterrupt)
+            else f"{type(exc).__name__}: {exc}"
+        )
         return {"analysis_error": message, "run_status": outcome.status}, message
     results.setdefault("run_status", outcome.status)
     return results, None
+
+
+def _store_results(
+    log_path: Path, results: dict[str, Any], analysis_error: str | None, outcome: RunOutcome
+) -> tuple[dict[str, Any], str | None]:
+    """Append the results to the log; results it cannot hold are replaced by why."""
+    try:
+        append_results(log_path, results)
+    except (Exception, KeyboardInterrupt) as exc:
+        message = f"results not stored in the log: {type(exc).__name__}: {exc}"
+        results = {"analysis_error": message, "run_status": outcome.status}
+        try:
+            append_results(log_path, results)
+        except Exception as again:
+            _log.warning("%s; nor the error itself (%s)", message, again)
+        return results, message
+    return results, analysis_error
 
 
 def analog_group(infos: Iterable[AnalogChannelInfo], scan_rate_hz: float) -> ClockedGroup:

@@ -34,6 +34,7 @@ from rig.live.blueprint import (
 )
 from rig.live.decimate import MinMaxDecimator, bucket_samples
 from rig.record.spec import ClockedGroup, Panel, default_panels
+from rig.viewer import viewer_executable
 
 #: Name of the timeline every series and event is placed on: run time in seconds.
 TIMELINE = "run_time"
@@ -49,6 +50,8 @@ _BATCH_WALL_S = 0.1
 
 #: Seconds `close` waits for the sinks; a viewer that went away must not hold up the run.
 _CLOSE_TIMEOUT_S = 10.0
+#: Seconds an event text waits for room in the queue before it is left out of the view.
+_TEXT_WAIT_S = 0.5
 
 _log = logging.getLogger(__name__)
 
@@ -84,7 +87,10 @@ def spawn_local_viewer(port: int) -> str:
     `rr.spawn` leaves the viewer's default bind address (all interfaces), so
     the viewer is started through the binding with an explicit `--bind`.
     """
-    rerun_bindings.spawn(port=port, extra_args=["--bind", VIEWER_HOST])
+    executable = viewer_executable()
+    if executable is None:
+        raise RuntimeError("the Rerun viewer is not installed (no `rerun` executable)")
+    rerun_bindings.spawn(port=port, executable_path=executable, extra_args=["--bind", VIEWER_HOST])
     return f"rerun+http://{VIEWER_HOST}:{port}/proxy"
 
 
@@ -114,6 +120,9 @@ class LiveView:
         self.max_rate_hz = max_rate_hz
         self.block_when_full = block_when_full
         self.skipped_blocks = 0
+        #: Why the viewer thread stopped sending, if it did; the run goes on without the view.
+        self.failure: Exception | None = None
+        self._reported_skips = 0
         self._groups = {group.name: group for group in groups}
         self._next_start = dict.fromkeys(self._groups, 0)
         self._gathered: dict[str, list[np.ndarray]] = {name: [] for name in self._groups}
@@ -201,8 +210,11 @@ class LiveView:
         """
         for group in self._groups:
             self._hand_over(group)
-        self._queue.put(None)
-        self._thread.join()
+        try:
+            self._queue.put(None, timeout=_CLOSE_TIMEOUT_S)
+        except queue.Full:
+            _log.warning("live view: the viewer thread did not take the end of the run")
+        self._thread.join(timeout=_CLOSE_TIMEOUT_S)
         try:
             self.recording.flush(timeout_sec=_CLOSE_TIMEOUT_S)
         except RuntimeError as exc:
@@ -212,25 +224,40 @@ class LiveView:
     # --- internals ---------------------------------------------------------------------------
 
     def _put_text(self, item: _Text) -> None:
-        """Texts are small and rare: they wait for room rather than being skipped."""
-        self._queue.put(item)
+        """Texts are small and rare: they wait a little for room rather than being skipped."""
+        try:
+            self._queue.put(item, timeout=None if self.block_when_full else _TEXT_WAIT_S)
+        except queue.Full:
+            self.skipped_blocks += 1
 
     def _run(self) -> None:
-        """Viewer thread: decimate and send each batch, log texts, note skipped batches."""
-        reported_skips = 0
+        """Viewer thread: send each batch and text; after a failure, only drain the queue.
+
+        A failure stops the view, never the run: the queue goes on being
+        emptied, so the tick's hand-offs never wait on a thread that died.
+        """
         while True:
             item = self._queue.get()
-            if isinstance(item, _Block):
-                self._send_block(item)
-            elif isinstance(item, _Text):
-                self._log_text(item)
-            if self.skipped_blocks > reported_skips:
-                skipped = self.skipped_blocks - reported_skips
-                reported_skips = self.skipped_blocks
-                message = f"live view skipped {skipped} batches to keep up (the log has them all)"
-                self._log_text(_Text(self._latest_time_s(), "WARN", message))
+            if self.failure is None:
+                try:
+                    self._send(item)
+                except Exception as exc:
+                    self.failure = exc
+                    _log.warning("live view stopped: %s (the log has the whole run)", exc)
             if item is None:
                 return
+
+    def _send(self, item: _Block | _Text | None) -> None:
+        """One item to Rerun, then a note of the batches skipped since the last note."""
+        if isinstance(item, _Block):
+            self._send_block(item)
+        elif isinstance(item, _Text):
+            self._log_text(item)
+        if self.skipped_blocks > self._reported_skips:
+            skipped = self.skipped_blocks - self._reported_skips
+            self._reported_skips = self.skipped_blocks
+            message = f"live view skipped {skipped} batches to keep up (the log has them all)"
+            self._log_text(_Text(self._latest_time_s(), "WARN", message))
 
     def _latest_time_s(self) -> float:
         return max(

@@ -290,16 +290,17 @@ def append_results(path: str | Path, results: Mapping[str, Any]) -> None:
 
 
 def _store_results(file: h5py.File, results: Mapping[str, Any]) -> None:
-    """Replace `/results` (groups/attrs/datasets) and its JSON copy `/results_json`."""
+    """Replace `/results` (groups/attrs/datasets) and its JSON copy `/results_json`.
+
+    The JSON copy is made first: results it cannot hold are refused before
+    the earlier ones are removed.
+    """
+    text = json.dumps(results, default=_jsonable)
     for path in (layout.RESULTS_PATH, layout.RESULTS_JSON_PATH):
         if path in file:
             del file[path]
     _write_tree(file.create_group(layout.RESULTS_PATH), results)
-    file.create_dataset(
-        layout.RESULTS_JSON_PATH,
-        data=json.dumps(results, default=_jsonable),
-        dtype=h5py.string_dtype("utf-8"),
-    )
+    file.create_dataset(layout.RESULTS_JSON_PATH, data=text, dtype=h5py.string_dtype("utf-8"))
 
 
 def _write_metadata_only_at_flush(file: h5py.File) -> None:

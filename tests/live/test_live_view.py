@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections import defaultdict
 from pathlib import Path
 
@@ -14,6 +15,7 @@ from rig.cli import main
 from rig.live import LiveView, MinMaxDecimator, bucket_samples, spawn_local_viewer
 from rig.record import ChannelSpec, ClockedGroup, Panel
 from rig.record.synthetic import write_synthetic_run
+from rig.viewer import viewer_executable
 
 SECONDS = 2.0
 FAST_HZ = 25_000.0
@@ -143,5 +145,42 @@ def test_the_viewer_is_spawned_bound_to_loopback(monkeypatch: pytest.MonkeyPatch
     monkeypatch.setattr(
         "rig.live.view.rerun_bindings.spawn", lambda **kwargs: spawned.append(kwargs)
     )
+    monkeypatch.setattr("rig.live.view.viewer_executable", lambda: "/opt/rerun/bin/rerun")
     assert spawn_local_viewer(9876) == "rerun+http://127.0.0.1:9876/proxy"
-    assert spawned == [{"port": 9876, "extra_args": ["--bind", "127.0.0.1"]}]
+    assert spawned == [
+        {
+            "port": 9876,
+            "executable_path": "/opt/rerun/bin/rerun",
+            "extra_args": ["--bind", "127.0.0.1"],
+        }
+    ]
+
+
+def test_the_viewer_the_wheel_ships_is_found_without_path(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("PATH", "")
+    found = viewer_executable()
+    assert found is not None and Path(found).name == "rerun" and os.access(found, os.X_OK)
+
+
+def test_a_missing_viewer_is_an_error_not_a_spawn(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr("rig.live.view.viewer_executable", lambda: None)
+    with pytest.raises(RuntimeError, match="not installed"):
+        spawn_local_viewer(9876)
+
+
+def test_a_view_that_fails_keeps_taking_blocks_and_texts_and_closes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def broken(self: LiveView, block: object) -> None:
+        raise RuntimeError("viewer went away")
+
+    monkeypatch.setattr(LiveView, "_send_block", broken)
+    group = ClockedGroup("control", "control", 1000.0, [ChannelSpec("feedback", "lbf")])
+    live = LiveView(tmp_path / "run.rrd", "broken", [group], queue_blocks=4)
+    for tick in range(20_000):  # far more batches and texts than the queue holds
+        live.append("control", np.array([[float(tick)]]))
+        live._hand_over("control")  # a batch a tick: the queue of 4 would fill at once
+        if tick % 100 == 0:
+            live.event(tick / 1000, "info", "state", "runner", "tick")
+    live.close()
+    assert isinstance(live.failure, RuntimeError)

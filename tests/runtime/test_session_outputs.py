@@ -1,0 +1,150 @@
+"""A whole run whose outputs fail: the live view, the log, the results, the analysis.
+
+None of them may keep the stand from its safe state, leave the log saying
+"running", or end the command without its JSON report; an output folder
+that cannot take a log, or a viewer that is not there, is refused before
+anything is built.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import h5py
+import pytest
+
+import rig.session
+from experiments.common import ExperimentDefinition
+from rig.errors import RigInputError
+from rig.live.view import LiveView
+from rig.planning import RunRequest
+from rig.record import RunRecorder
+from rig.record.writer import LogWriter
+from rig.session import RunResult, run
+
+#: A 2.4 s load-tracking plan.
+SHORT = (
+    "cycles=2",
+    "hold_time=0.1 s",
+    "mean_force=5 kip",
+    "amplitude=1 kip",
+    "frequency=5 Hz",
+)
+
+
+def short_run(out_dir: Path, **request: object) -> RunResult:
+    return run(
+        RunRequest("load_tracking", overrides=SHORT, out_dir=str(out_dir), yes=True, **request)
+    )  # type: ignore[arg-type]
+
+
+def test_a_live_view_that_fails_leaves_the_run_and_its_log_whole(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def broken(self: LiveView, block: object) -> None:
+        raise RuntimeError("viewer went away")
+
+    monkeypatch.setattr(LiveView, "_send_block", broken)
+    result = short_run(tmp_path)
+    assert result.status == "completed" and result.analysis_error is None
+    (note,) = [event for event in result.events if event.kind == "live-view"]
+    assert "viewer went away" in note.message
+    with h5py.File(result.log, "r") as log:
+        assert log["status"][()].decode() == "completed"
+
+
+def test_a_log_that_fails_mid_run_ends_it_safe_and_reported(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def disk_fills(self: LogWriter, *args: object, **kwargs: object) -> None:
+        raise OSError(28, "No space left on device")
+
+    handed_over = {"blocks": 0}
+    append = RunRecorder.append
+
+    def append_then_wait_for_the_writer(self: RunRecorder, *args: object) -> None:
+        handed_over["blocks"] += 1
+        if handed_over["blocks"] == 20:  # mid-run, the writer's failure reaches the tick
+            self.flush()
+        append(self, *args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(LogWriter, "append_block", disk_fills)
+    monkeypatch.setattr(RunRecorder, "append", append_then_wait_for_the_writer)
+    result = short_run(tmp_path)
+    assert result.status == "aborted"
+    (safe,) = [event for event in result.events if event.kind == "safe"]
+    assert "pump unloaded" in safe.message and "supply vented" in safe.message
+    assert result.analysis_error is not None
+    assert result.analysis_error.startswith("not analysed: the log is incomplete")
+    assert "No space left on device" in result.analysis_error
+    with h5py.File(result.log, "r") as log:  # the file opens, and does not claim an ending
+        assert log["status"][()].decode() == "running"
+
+
+def test_results_the_log_cannot_hold_are_replaced_by_why(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(ExperimentDefinition, "analyze", lambda *args: {"odd": {1, 2}})
+    result = short_run(tmp_path)
+    assert result.status == "completed"
+    assert result.analysis_error is not None and "results not stored" in result.analysis_error
+    assert result.results["analysis_error"] == result.analysis_error
+    with h5py.File(result.log, "r") as log:
+        assert "results not stored" in log["results_json"][()].decode()
+
+
+def test_ctrl_c_during_the_analysis_ends_only_the_analysis(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def interrupted(*args: object) -> dict[str, object]:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ExperimentDefinition, "analyze", interrupted)
+    result = short_run(tmp_path)
+    assert result.status == "completed"
+    assert result.analysis_error == "interrupted (Ctrl-C)"
+    with h5py.File(result.log, "r") as log:
+        assert log["status"][()].decode() == "completed"
+
+
+def test_ctrl_c_before_the_loop_starts_leaves_the_log_aborted(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def interrupted(*args: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(rig.session, "_quiet_interpreter", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        short_run(tmp_path)
+    (log_path,) = tmp_path.glob("*.h5")
+    with h5py.File(log_path, "r") as log:
+        assert log["status"][()].decode() == "aborted"
+
+
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs /proc")
+def test_an_output_folder_that_takes_no_files_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(RigInputError, match="--out /proc/self: cannot write logs there"):
+        short_run(Path("/proc/self"))
+
+
+def test_view_without_a_viewer_is_refused_before_anything_is_made(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(rig.session, "viewer_executable", lambda: None)
+    out = tmp_path / "runs"
+    with pytest.raises(RigInputError, match="--view: the Rerun viewer is not installed"):
+        short_run(out, view=True)
+    assert not out.exists()
+
+
+def test_devices_that_cannot_be_opened_are_refused_and_leave_no_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def no_port(*args: object, **kwargs: object) -> None:
+        raise FileNotFoundError(2, "No such file or directory", "/dev/port")
+
+    monkeypatch.setattr(rig.session, "build_stand", no_port)
+    out = tmp_path / "runs"
+    with pytest.raises(RigInputError, match="cannot open the stand's devices"):
+        short_run(out)
+    assert not out.exists()
