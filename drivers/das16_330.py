@@ -36,6 +36,13 @@ from typing import Literal
 import numba
 import numpy as np
 
+from drivers.das16_pacer import (
+    DEFAULT_RATE_TOLERANCE,
+    MAX_DIVISOR,
+    PACER_CLOCKS_HZ,
+    ScanTiming,
+    scan_timing,
+)
 from drivers.errors import (
     DeviceProtocolError,
     DeviceSilentError,
@@ -58,10 +65,6 @@ GAIN_CODE_RANGES_V: dict[int, tuple[float, float]] = {
 }
 #: Gains the CIO-SSH16 offers per input, by jumper.
 SSH16_GAINS = (1, 10, 100, 200, 500, 1000)
-#: The card's aggregate conversion rate, all inputs together.
-MAX_CONVERSION_RATE_HZ = 330_000.0
-#: Pacer clocks the card's jumper offers.
-PACER_CLOCKS_HZ = (1e6, 10e6)
 #: Time one conversion takes (the inverse of the aggregate rate, rounded up).
 CONVERSION_TIME_S = 3.03e-6
 BOARD_ID = 0xF0
@@ -89,8 +92,6 @@ _FIFO_OVERRUN = 0x8000
 #: 8254 control words: counter 1 / counter 2, LSB then MSB, mode 2 (rate generator), binary.
 _COUNTER1_MODE2 = 0x74
 _COUNTER2_MODE2 = 0xB4
-_MIN_DIVISOR = 2
-_MAX_DIVISOR = 65536
 
 
 @dataclass(frozen=True)
@@ -112,25 +113,13 @@ class Das16Params:
     mux: Literal["single-ended", "differential"] = "single-ended"
     ssh_gains: tuple[int, ...] = ()
     fifo_depth: int = 512
-    rate_tolerance: float = 0.01
+    rate_tolerance: float = DEFAULT_RATE_TOLERANCE
     stall_timeout_s: float = 0.5
 
     @property
     def input_count(self) -> int:
         """Inputs the multiplexer switch offers: 16 single-ended or 8 differential."""
         return 16 if self.mux == "single-ended" else 8
-
-
-@dataclass(frozen=True)
-class ScanTiming:
-    """The pacer setting chosen for a requested scan rate, and the rates it really gives."""
-
-    requested_scan_rate_hz: float
-    scan_rate_hz: float
-    conversion_rate_hz: float
-    divisor1: int
-    divisor2: int
-    scanned_inputs: int
 
 
 @dataclass(frozen=True)
@@ -199,22 +188,6 @@ def gain_code_for_range(low_v: float, high_v: float) -> int:
     raise ParameterError(
         "input_range", f"{low_v:g}..{high_v:g} V is not offered; expected one of {ranges}"
     )
-
-
-def pacer_divisors(clock_hz: float, conversion_rate_hz: float) -> tuple[int, int]:
-    """Divisors (counter 1, counter 2) whose product comes closest to clock / rate.
-
-    Products that would convert faster than the card can are excluded.
-    """
-    ideal = clock_hz / conversion_rate_hz
-    smallest_product = math.ceil(clock_hz / MAX_CONVERSION_RATE_HZ - 1e-9)
-    first = np.arange(_MIN_DIVISOR, _MAX_DIVISOR + 1, dtype=np.float64)
-    second = np.clip(np.rint(ideal / first), _MIN_DIVISOR, _MAX_DIVISOR)
-    second = np.maximum(second, np.ceil(smallest_product / first))
-    error = np.abs(first * second - ideal)
-    error[second > _MAX_DIVISOR] = np.inf
-    best = int(np.argmin(error))
-    return int(first[best]), int(second[best])
 
 
 class Das16Driver:
@@ -475,7 +448,7 @@ class Das16Driver:
         self.port.outb(self._base + _GAIN, self._gain_code)
 
     def _write_count(self, offset: int, divisor: int) -> None:
-        count = divisor % _MAX_DIVISOR
+        count = divisor % MAX_DIVISOR
         self.port.outb(self._base + offset, count & 0xFF)
         self.port.outb(self._base + offset, count >> 8)
 
@@ -515,36 +488,4 @@ class Das16Driver:
         return chosen
 
     def _timing_for(self, scan_rate_hz: float, scanned: int) -> ScanTiming:
-        if not (math.isfinite(scan_rate_hz) and scan_rate_hz > 0):
-            raise ParameterError("scan_rate_hz", f"expected a positive rate, got {scan_rate_hz!r}")
-        clock = self.params.clock_hz
-        conversion_rate = scan_rate_hz * scanned
-        if conversion_rate > MAX_CONVERSION_RATE_HZ * (1 + 1e-9):
-            raise ParameterError(
-                "scan_rate_hz",
-                f"{scan_rate_hz:g} Hz x {scanned} scanned inputs ="
-                f" {conversion_rate:g} conversions/s"
-                f" exceeds the card's {MAX_CONVERSION_RATE_HZ:g}/s;"
-                f" at most {MAX_CONVERSION_RATE_HZ / scanned:.6g} Hz for {scanned} inputs",
-            )
-        slowest = clock / _MAX_DIVISOR**2 / scanned
-        if scan_rate_hz < slowest * (1 - 1e-9):
-            raise ParameterError(
-                "scan_rate_hz",
-                f"{scan_rate_hz:g} Hz is below the slowest pacer rate, {slowest:.3g} Hz for"
-                f" {scanned} inputs at a {clock / 1e6:g} MHz clock",
-            )
-        divisor1, divisor2 = pacer_divisors(clock, conversion_rate)
-        achieved_conversion = clock / (divisor1 * divisor2)
-        achieved_scan = achieved_conversion / scanned
-        error = abs(achieved_scan - scan_rate_hz) / scan_rate_hz
-        if error > self.params.rate_tolerance:
-            raise ParameterError(
-                "scan_rate_hz",
-                f"{scan_rate_hz:g} Hz cannot be made from a {clock / 1e6:g} MHz clock within"
-                f" {self.params.rate_tolerance:.2%}; the nearest is {achieved_scan:.6g} Hz"
-                f" (divisors {divisor1} x {divisor2})",
-            )
-        return ScanTiming(
-            scan_rate_hz, achieved_scan, achieved_conversion, divisor1, divisor2, scanned
-        )
+        return scan_timing(self.params.clock_hz, scan_rate_hz, scanned, self.params.rate_tolerance)

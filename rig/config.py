@@ -28,12 +28,12 @@ from pydantic import (
     model_validator,
 )
 
+from drivers.das16_pacer import PACER_CLOCKS_HZ, scan_timing
+from drivers.errors import ParameterError
 from drivers.heartbeat_time import heartbeat_time_problem
 from rig.errors import RigInputError
 from rig.units import QuantityError, describe, is_unit, parse_quantity
 
-#: The DAS16/330's aggregate conversion rate, samples per second over all channels.
-DAS16_330_MAX_AGGREGATE_RATE_HZ = 330_000.0
 #: Input ranges the DAS16/330 gain register offers, as (low, high) volts.
 DAS16_INPUT_RANGES_V: dict[str, tuple[float, float]] = {
     "±10 V": (-10.0, 10.0),
@@ -55,7 +55,6 @@ DDA06_OUTPUT_RANGES_V: dict[str, tuple[float, float]] = {
     "0-5 V": (0.0, 5.0),
 }
 DDA06_CHANNELS = 6
-DAS16_PACER_CLOCKS_HZ = (1e6, 10e6)
 #: Per-channel gains the CIO-SSH16 offers by jumper.
 SSH16_GAINS = (1, 10, 100, 200, 500, 1000)
 #: Largest relative mismatch tolerated between a stated and a computed shunt-cal output.
@@ -508,7 +507,7 @@ class Das16Device(_Model):
     @field_validator("clock_hz")
     @classmethod
     def _clock_offered(cls, value: float) -> float:
-        if not any(math.isclose(value, clock) for clock in DAS16_PACER_CLOCKS_HZ):
+        if not any(math.isclose(value, clock) for clock in PACER_CLOCKS_HZ):
             raise ValueError(f"the pacer clock is 1 MHz or 10 MHz, got {value:g} Hz")
         return value
 
@@ -1119,6 +1118,15 @@ def _format_validation_error(source: str, exc: ValidationError, data: dict[str, 
 # --- cross-checks that span sections ---------------------------------------------------
 
 
+def scan_rate_problem(clock_hz: float, scan_rate_hz: float, scanned: int) -> str | None:
+    """Why the DAS16/330's pacer cannot scan `scanned` inputs at this rate, or None."""
+    try:
+        scan_timing(clock_hz, scan_rate_hz, scanned)
+    except ParameterError as exc:
+        return str(exc).removeprefix(f"{exc.parameter}: ")
+    return None
+
+
 def _check_consistency(config: StandConfig) -> None:
     """Checks across sections: references, shared inputs, ranges, rates, ratings."""
     problems = _consistency_problems(config)
@@ -1287,13 +1295,9 @@ def _check_channels(config: StandConfig, add: Callable[[str, str], None]) -> Non
         if not inputs:
             continue
         scanned = max(inputs) - min(inputs) + 1
-        aggregate = scanned * rate
-        if aggregate > DAS16_330_MAX_AGGREGATE_RATE_HZ:
-            add(
-                "acquisition.scan_rate",
-                f"{scanned} scanned inputs x {rate:g} Hz = {aggregate:g} S/s exceeds the"
-                f" DAS16/330's {DAS16_330_MAX_AGGREGATE_RATE_HZ:g} S/s on devices.{name}",
-            )
+        problem = scan_rate_problem(device.clock_hz, rate, scanned)
+        if problem is not None:
+            add("acquisition.scan_rate", f"{problem} on devices.{name}")
     for name, drive_channel in config.drive_channels.items():
         if not is_unit(drive_channel.units):
             add(f"drive_channels.{name}.units", f"{drive_channel.units!r} is not a unit")

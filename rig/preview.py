@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from rig.config import DAS16_330_MAX_AGGREGATE_RATE_HZ, StandConfig
+from rig.config import Das16Device, StandConfig, scan_rate_problem
 from rig.sequence import HydraulicCommand, MotorCommand, Plan, Step, StepKind
 from rig.units import convert
 from rig.waveforms import JOIN_TOLERANCE, Jump, jumps, peak
@@ -123,19 +123,14 @@ def check_plan(plan: Plan, stand: StandConfig, scan_rate_hz: float) -> PlanCheck
 
 
 def _check_scan_rate(stand: StandConfig, scan_rate_hz: float, result: PlanCheck) -> None:
-    for name in stand.devices:
+    for name, device in stand.devices.items():
         channels = stand.scan_channels(name)
-        if not channels:
+        if not channels or not isinstance(device, Das16Device):
             continue
         scanned = channels[-1].input - channels[0].input + 1
-        if scanned * scan_rate_hz > DAS16_330_MAX_AGGREGATE_RATE_HZ:
-            result.violations.append(
-                Violation(
-                    "scan_rate",
-                    f"{scanned} channels x {scan_rate_hz:g} Hz exceeds the DAS16/330's"
-                    f" {DAS16_330_MAX_AGGREGATE_RATE_HZ:g} S/s aggregate",
-                )
-            )
+        problem = scan_rate_problem(device.clock_hz, scan_rate_hz, scanned)
+        if problem is not None:
+            result.violations.append(Violation("scan_rate", f"{problem} (devices.{name})"))
 
 
 def _check_step(step: Step, stand: StandConfig, result: PlanCheck, article: str) -> float | None:

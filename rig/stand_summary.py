@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from drivers.das16_pacer import MAX_CONVERSION_RATE_HZ
 from rig.config import (
-    DAS16_330_MAX_AGGREGATE_RATE_HZ,
     DDA06_CHANNELS,
     BridgeCalibration,
     Cia402Device,
@@ -17,6 +17,7 @@ from rig.config import (
     Das16Device,
     Dda06Device,
     StandConfig,
+    scan_rate_problem,
 )
 from rig.units import convert
 
@@ -140,7 +141,7 @@ def limits(stand: StandConfig) -> dict[str, Any]:
         "side_load_max_lbf": _to(stand.transverse_loader.max_side_load_n, "N", "lbf"),
         "motor_max_speed_rpm": _to(stand.motor.max_speed_rad_s, "rad/s", "rpm"),
         "motor_peak_current_a": stand.motor.peak_current_a,
-        "das16_max_aggregate_rate_s_per_s": DAS16_330_MAX_AGGREGATE_RATE_HZ,
+        "das16_max_aggregate_rate_s_per_s": MAX_CONVERSION_RATE_HZ,
         "cylinders": cylinders,
         "detectors": detectors,
         "unload_rate_lbf_s": _to(stand.safety.unload_rate_n_per_s, "N/s", "lbf/s"),
@@ -154,6 +155,13 @@ def _channel_units(stand: StandConfig, name: str) -> str:
     return stand.drive_channels[name].units
 
 
+def _inputs_at(clock_hz: float, scan_rate_hz: float) -> int:
+    """How many inputs one card's pacer scans together at `scan_rate_hz` (0 if none)."""
+    return next(
+        (n for n in range(16, 0, -1) if scan_rate_problem(clock_hz, scan_rate_hz, n) is None), 0
+    )
+
+
 def requirement_rows(stand: StandConfig) -> list[dict[str, Any]]:
     """How the configured DAQ measures up to the specification's requirement."""
     requirement = stand.requirement
@@ -163,7 +171,7 @@ def requirement_rows(stand: StandConfig) -> list[dict[str, Any]]:
     single_ended = sum(card.inputs for card in cards if card.mux == "single-ended")
     held = sum(card.inputs for card in cards if card.sample_hold)
     fast_capacity = sum(
-        int(DAS16_330_MAX_AGGREGATE_RATE_HZ // requirement.fast_channel_rate_hz) for _ in cards
+        _inputs_at(card.clock_hz, requirement.fast_channel_rate_hz) for card in cards
     )
     inputs_text = f"{differential} differential"
     if single_ended:
@@ -179,7 +187,7 @@ def requirement_rows(stand: StandConfig) -> list[dict[str, Any]]:
         _requirement(
             f"channels at {requirement.fast_channel_rate_hz / 1e3:g} kHz",
             str(requirement.fast_channels),
-            f"{fast_capacity} within the 330 kS/s aggregate",
+            f"{fast_capacity} that the pacer scans at that rate",
             fast_capacity >= requirement.fast_channels,
             "",
         ),

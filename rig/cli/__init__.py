@@ -23,10 +23,10 @@ EXIT_BAD_INPUT = 2
 
 
 class _OneLineParser(argparse.ArgumentParser):
-    """An argument parser whose refusals are one line naming the problem, then exit 2."""
+    """An argument parser whose refusals are input errors: one line naming the problem, exit 2."""
 
     def error(self, message: str) -> NoReturn:
-        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+        raise RigInputError(f"{message} (see {self.prog} --help)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -45,7 +45,12 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse the command line, run the command, return its exit status."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    arguments = list(sys.argv[1:] if argv is None else argv)
+    try:
+        args = parser.parse_args(arguments)
+    except RigInputError as exc:  # a command line that asked for JSON gets its refusal in JSON
+        report_input_error(exc, as_json="--json" in arguments)
+        return EXIT_BAD_INPUT
     try:
         status: int = args.handler(args)
     except RigInputError as exc:

@@ -56,6 +56,12 @@ CASES: list[tuple[str, Mutation, str]] = [
     ("negative-in-its-unit", _set("hydraulics.pump.relief_pressure", "-2500 psi"), "'-2500 psi'"),
     ("two-channels-one-input", _set("channels.thrust_bearing.input", 0), "thrust_bearing.input"),
     ("scan-rate-over-330k", _set("acquisition.scan_rate", "30 kHz"), "acquisition.scan_rate"),
+    # 13 x 25.3 kHz is within 330 kS/s, but the 10 MHz pacer's fastest is 10 MHz / 32 / 13
+    (
+        "scan-rate-the-pacer-cannot-make",
+        _set("acquisition.scan_rate", "25.3 kHz"),
+        "acquisition.scan_rate: 25300 Hz cannot be made",
+    ),
     ("sensor-beyond-input-range", _set("devices.daq1.input_range", "±5 V"), "thrust_rod.range"),
     ("ssh-gain-overdrives-input", _set("channels.thrust_rod.ssh_gain", 10), "thrust_rod.range"),
     ("ssh-gain-not-offered", _set("channels.thrust_rod.ssh_gain", 3), "thrust_rod.ssh_gain"),

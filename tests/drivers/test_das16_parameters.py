@@ -5,13 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from drivers.das16_330 import (
-    MAX_CONVERSION_RATE_HZ,
-    Das16Driver,
-    Das16Params,
-    gain_code_for_range,
-    pacer_divisors,
-)
+from drivers.das16_330 import Das16Driver, Das16Params, gain_code_for_range
+from drivers.das16_pacer import MAX_CONVERSION_RATE_HZ, pacer_divisors
 from drivers.errors import ParameterError
 
 

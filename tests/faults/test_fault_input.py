@@ -70,8 +70,6 @@ def test_an_empty_out_folder_exits_2(capsys: pytest.CaptureFixture[str]) -> None
 def test_a_seed_outside_what_the_log_can_hold_exits_2_with_one_line(
     seed: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    with pytest.raises(SystemExit) as stopped:
-        main(["run", "load_tracking", "--yes", "--seed", seed])
-    assert stopped.value.code == 2
+    assert main(["run", "load_tracking", "--yes", "--seed", seed]) == 2
     message = capsys.readouterr().err.strip()
     assert len(message.splitlines()) == 1 and "--seed" in message
