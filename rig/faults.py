@@ -18,6 +18,11 @@ from rig.errors import RigInputError
 
 ArgKind = Literal["channel", "fraction", "factor", "seconds"]
 
+#: The largest value of each kind of number a fault takes. Beyond these the
+#: fault rehearses nothing: a friction factor of 10 000 already saturates the
+#: stand's inputs, and a tick a second late has long overrun the DAQ's FIFO.
+ARGUMENT_MAXIMUM: dict[ArgKind, float] = {"fraction": 1.0, "factor": 1000.0, "seconds": 1.0}
+
 
 @dataclass(frozen=True)
 class FaultKind:
@@ -119,15 +124,17 @@ class FaultSpec:
 def parse_fault(text: str, stand: StandConfig) -> FaultSpec:
     """Parse one `KIND@T[:ARGS]`; any mistake is an input error naming it."""
     head, _, argument_text = text.partition(":")
-    kind_name, _, time_text = head.partition("@")
+    kind_name, at, time_text = head.partition("@")
     kind = FAULT_KINDS.get(kind_name.strip())
     if kind is None:
         raise RigInputError(
             f"--fault {text!r}: unknown fault kind {kind_name!r} (expected one of:"
             f" {', '.join(FAULT_KINDS)})"
         )
+    if at and not time_text.strip():
+        raise RigInputError(f"--fault {text!r}: no time after '@' (expected seconds, e.g. @5)")
     try:
-        time_s = float(time_text) if time_text.strip() else 0.0
+        time_s = float(time_text) if at else 0.0
     except ValueError:
         raise RigInputError(
             f"--fault {text!r}: the time {time_text!r} is not a number of seconds"
@@ -158,10 +165,14 @@ def parse_fault(text: str, stand: StandConfig) -> FaultSpec:
             raise RigInputError(f"--fault {text!r}: {name} {value!r} is not a number") from None
         if not math.isfinite(number):
             raise RigInputError(f"--fault {text!r}: {name} must be a finite number")
-        if arg_kind == "fraction" and not 0 <= number <= 1:
+        maximum = ARGUMENT_MAXIMUM[arg_kind]
+        if arg_kind == "fraction" and not 0 <= number <= maximum:
             raise RigInputError(f"--fault {text!r}: {name} must lie between 0 and 1")
-        if arg_kind in ("factor", "seconds") and number <= 0:
-            raise RigInputError(f"--fault {text!r}: {name} must be positive")
+        if arg_kind in ("factor", "seconds") and not 0 < number <= maximum:
+            unit = " s" if arg_kind == "seconds" else ""
+            raise RigInputError(
+                f"--fault {text!r}: {name} must be positive and at most {maximum:g}{unit}"
+            )
     return FaultSpec(kind.name, time_s, channel, number)
 
 

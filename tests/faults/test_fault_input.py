@@ -22,6 +22,10 @@ from rig.cli import main
         ("valve-stuck@1:1.5", "between 0 and 1"),
         ("sensor-open@1:no_such_channel", "not an analog channel"),
         ("estop@1:x", "takes 0 argument(s)"),
+        ("estop@", "no time after '@'"),
+        ("tick-overrun@1:1e9", "at most 1 s"),
+        ("bearing-wear@1:1e6", "at most 1000"),
+        ("sensor-noise@1:thrust_rod,0", "must be positive"),
     ],
 )
 def test_a_bad_fault_spec_exits_2_with_one_line_naming_it(
