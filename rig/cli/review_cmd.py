@@ -208,7 +208,7 @@ def _plot(args: argparse.Namespace) -> int:
 
     drawn = plot_log(
         args.log,
-        output_path(args.output, ".png", args.log),
+        output_path(args.output, ".png", args.log, only_suffix=False),  # any format it draws
         channels=_channels(args.channels),
         t_from_s=_time_s("--from", args.t_from),
         t_to_s=_time_s("--to", args.t_to),

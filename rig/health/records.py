@@ -60,6 +60,8 @@ class MotorRecord:
 def read_record(path: str | Path) -> MotorRecord:
     """A CSV file or a rig log, told apart by content (an HDF5 signature) rather than name."""
     path = Path(path)
+    if path.is_dir():
+        raise RigInputError(f"{path}: is a folder; expected a rig log (.h5) or a CSV file")
     if not path.is_file():
         raise RigInputError(f"{path}: no such file")
     record = read_rig_log(path) if h5py.is_hdf5(path) else read_csv(path)
@@ -69,6 +71,10 @@ def read_record(path: str | Path) -> MotorRecord:
 
 #: Largest magnitude of any motor signal accepted (A, rad/s, V, N*m): past it the file is wrong.
 PLAUSIBLE_MAGNITUDE = 1e6
+#: Sample rates the estimators work at: below, the armature's electrical time
+#: constant (milliseconds) is not resolved; above, the discretised filters are
+#: singular. The seed samples at 10 kHz, the runtime's log at 1 kHz.
+SAMPLE_RATE_RANGE_HZ = (100.0, 1e6)
 
 
 def _check_assessable(record: MotorRecord) -> None:
@@ -79,6 +85,13 @@ def _check_assessable(record: MotorRecord) -> None:
         "voltage": record.voltage_v,
         "load torque": record.load_torque_nm,
     }
+    low_hz, high_hz = SAMPLE_RATE_RANGE_HZ
+    rate_hz = 1.0 / record.dt_s
+    if not low_hz <= rate_hz <= high_hz:
+        raise RigInputError(
+            f"{record.source}: sampled at {rate_hz:.6g} Hz (a step of {record.dt_s:.6g} s);"
+            f" the health monitor needs {low_hz:g} Hz to {high_hz:g} Hz, with t_s in seconds"
+        )
     for name, values in signals.items():
         if not np.all(np.abs(values) < PLAUSIBLE_MAGNITUDE):
             raise RigInputError(
@@ -104,6 +117,11 @@ def read_csv(path: str | Path) -> MotorRecord:
     except (OSError, UnicodeDecodeError) as exc:
         raise RigInputError(f"{path}: cannot read as a text CSV ({exc})") from exc
     columns = tuple(name.strip() for name in header.split(","))
+    if not header:
+        raise RigInputError(
+            f"{path}: empty, or not a CSV; expected a rig log (.h5) or a CSV whose first line"
+            f" is {','.join(CSV_HEADER)!r}"
+        )
     if columns != CSV_HEADER:
         raise RigInputError(
             f"{path}: CSV header is {header!r}, expected exactly {','.join(CSV_HEADER)!r}"

@@ -17,11 +17,14 @@ from pathlib import Path
 from rig.errors import RigInputError
 
 
-def output_path(text: str, default_suffix: str, log: str | Path) -> Path:
+def output_path(
+    text: str, default_suffix: str, log: str | Path, *, only_suffix: bool = True
+) -> Path:
     """The file `-o` names, refused when it cannot be a review output of `log`.
 
     A name without a suffix gets `default_suffix`, so the file written is
-    the file reported.
+    the file reported; with `only_suffix`, a name with another suffix is
+    refused (a CSV is not written to `x.png`).
     """
     if not text.strip():
         raise RigInputError(f"-o: expected a file name (such as run{default_suffix}), got nothing")
@@ -33,6 +36,11 @@ def output_path(text: str, default_suffix: str, log: str | Path) -> Path:
     if path.suffix.lower() in (".h5", ".hdf5"):
         raise RigInputError(
             f"refusing to write {path}: review never writes HDF5 (want {default_suffix})"
+        )
+    if only_suffix and path.suffix.lower() != default_suffix:
+        raise RigInputError(
+            f"-o {path}: this writes a {default_suffix} file; expected a name ending in"
+            f" {default_suffix}"
         )
     if not path.parent.is_dir():
         raise RigInputError(f"{path.parent}: no such directory for the output {path.name}")

@@ -74,6 +74,10 @@ def _series_summary(
 def list_runs(directory: str | Path = "runs") -> dict[str, Any]:
     """Every `.h5` log in `directory`, newest first; unreadable files are listed as such."""
     directory = Path(directory)
+    if directory.exists() and not directory.is_dir():
+        raise RigInputError(
+            f"{directory}: is a file; expected a folder of rig logs (`rig review show` for one)"
+        )
     if not directory.is_dir():
         raise RigInputError(f"{directory}: no such directory (expected a folder of rig logs)")
     runs: list[dict[str, Any]] = []

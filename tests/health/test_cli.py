@@ -210,3 +210,28 @@ def test_a_record_the_estimators_cannot_learn_from_exits_2(
     rows = "".join(f"{k / 1000},{value},{value},{value},{value}\n" for k in range(2000))
     csv.write_text("t_s,current_A,speed_rad_s,voltage_V,load_torque_Nm\n" + rows)
     expect_input_error(capsys, [str(csv), "--machine", str(SEED_MACHINE_FILE)], *fragments)
+
+
+@pytest.mark.parametrize(
+    ("step", "fragments"),
+    [
+        (1.0, ("sampled at 1 Hz", "with t_s in seconds")),  # t_s written in milliseconds
+        (1e-12, ("sampled at 1e+12 Hz", "100 Hz to 1e+06 Hz")),
+    ],
+)
+def test_a_record_sampled_outside_what_the_estimators_work_at_exits_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], step: float, fragments: tuple[str, ...]
+) -> None:
+    csv = tmp_path / "rate.csv"
+    rows = "".join(f"{k * step!r},{k % 7},{k % 5},{k % 3},0\n" for k in range(2000))
+    csv.write_text("t_s,current_A,speed_rad_s,voltage_V,load_torque_Nm\n" + rows)
+    expect_input_error(capsys, [str(csv), "--machine", str(SEED_MACHINE_FILE)], *fragments)
+
+
+def test_an_empty_file_and_a_folder_are_named_as_such(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    empty = tmp_path / "empty.h5"
+    empty.write_bytes(b"")
+    expect_input_error(capsys, [str(empty)], "empty, or not a CSV", "rig log (.h5)")
+    expect_input_error(capsys, [str(tmp_path)], "is a folder")

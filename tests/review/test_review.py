@@ -138,6 +138,9 @@ def test_export_writes_units_in_the_header(runs_dir: Path, tmp_path: Path) -> No
         (["export", "{good}", "--format", "csv", "-o", ""], "expected a file name"),
         (["export", "{good}", "--format", "csv", "-o", "/dev/null"], "not a regular file"),
         (["plot", "{good}", "--channels", "motor_current", "-o", "{tmp}/x.png"], "ambiguous"),
+        (["export", "{good}", "--format", "csv", "-o", "{tmp}/x.png"], "writes a .csv file"),
+        (["replay", "{good}", "-o", "{tmp}/x.txt"], "writes a .rrd file"),
+        (["list", "{good}"], "is a file; expected a folder"),
     ],
 )
 def test_bad_input_exits_2_with_a_clear_message(
@@ -160,9 +163,8 @@ def test_bad_input_exits_2_with_a_clear_message(
         "good": str(runs_dir / "good.h5"),
         "tmp": str(tmp_path),
     }
+    names["missing"] = str(tmp_path / "missing-dir") if argv_tail[0] == "list" else names["missing"]
     argv = ["review", *(part.format(**names) for part in argv_tail), "--json"]
-    if argv_tail[0] == "list":
-        argv = ["review", "list", str(tmp_path / "missing-dir"), "--json"]
     status, out = _run_cli(argv, capsys)
     assert status == 2
     assert message in json.loads(out)["error"]
