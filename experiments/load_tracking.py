@@ -40,7 +40,15 @@ PARAMETERS = (
     Parameter("cycles", "integer", 10, "sine cycles", minimum=2),
     Parameter("hold_time", "quantity", "2 s", "hold before the sine", unit="s", minimum=0.1),
     Parameter("load_rate", "quantity", "20 kip/s", "ramp rate", unit="N/s", minimum=1.0),
-    Parameter("peak_error_limit", "quantity", "2 %", "largest peak error that passes", unit=""),
+    Parameter(
+        "peak_error_limit",
+        "quantity",
+        "2 %",
+        "largest peak error that passes",
+        unit="",
+        minimum=0.0,
+        maximum=1.0,
+    ),
 )
 
 

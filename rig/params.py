@@ -18,7 +18,7 @@ from typing import Any, Literal
 import tomli_w
 
 from rig.errors import RigInputError
-from rig.units import QuantityError, parse_quantity
+from rig.units import QuantityError, convert, parse_quantity
 
 Kind = Literal["quantity", "quantity_list", "integer", "number", "text", "choice"]
 
@@ -84,9 +84,22 @@ class Parameter:
 
     def _check_bounds(self, number: float, where: str) -> None:
         if self.minimum is not None and number < self.minimum:
-            raise RigInputError(f"{where}: {number:g} is below the minimum {self.minimum:g}")
+            raise RigInputError(
+                f"{where}: {self._shown(number)} is below the minimum {self._shown(self.minimum)}"
+            )
         if self.maximum is not None and number > self.maximum:
-            raise RigInputError(f"{where}: {number:g} is above the maximum {self.maximum:g}")
+            raise RigInputError(
+                f"{where}: {self._shown(number)} is above the maximum {self._shown(self.maximum)}"
+            )
+
+    def _shown(self, number: float) -> str:
+        """A value in the unit the parameter's default is written in ("0.01 in", not 0.000254)."""
+        if self.kind not in ("quantity", "quantity_list"):
+            return f"{number:g}"
+        default = self.default[0] if isinstance(self.default, list | tuple) else self.default
+        parts = str(default).split(maxsplit=1)
+        unit = parts[1] if len(parts) == 2 else self.unit
+        return f"{convert(number, self.unit, unit):.6g} {unit}".strip()
 
 
 def _text(value: Any) -> str:
@@ -99,7 +112,10 @@ def _split_list(value: Any) -> list[Any]:
     if isinstance(value, list):
         return value
     if isinstance(value, str):
-        return [item.strip() for item in value.strip("[] ").split(",") if item.strip()]
+        items = [item.strip() for item in value.strip("[] ").split(",")]
+        if any(not item for item in items) and any(items):
+            raise ValueError(f"an empty item in the list {value!r}")
+        return [item for item in items if item]
     raise ValueError(f"expected a list, got {value!r}")
 
 

@@ -55,6 +55,9 @@ def test_set_overrides_and_file(tmp_path: Path) -> None:
         ("levels=10 kip, nan kip", "not a finite quantity"),
         ("frequency=2 Hz + Hz", "not one number and a unit"),
         ("frequency=2 Hz^nan", "not one number and a unit"),
+        # the bound in the unit the parameter is written in, not in newtons
+        ("peak_force=-4448.2216 N", "-1 kip is below the minimum 0 kip"),
+        ("levels=10 kip,,40 kip", "an empty item in the list"),
     ],
 )
 def test_bad_override_names_the_parameter(override: str, message: str) -> None:
