@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import replace
+from itertools import pairwise
 from typing import Any
 
 from experiments.common import (
@@ -240,9 +241,9 @@ def _gate(level: str, params: ParameterSet, stand: StandConfig) -> Any:
 
 
 def build_plan(params: ParameterSet, stand: StandConfig) -> Plan:
-    """Levels in rising order, then the startup transient, then (gated) the design shock."""
+    """The levels (rising, as `validate` requires), the startup transient, then the gated shock."""
     steps: list[Step] = []
-    for index, peak_n in enumerate(sorted(params["levels"])):
+    for index, peak_n in enumerate(params["levels"]):
         steps += _level_steps(index, peak_n, params, stand)
     startup = "startup"
     steps.append(
@@ -297,7 +298,13 @@ def build_plan(params: ParameterSet, stand: StandConfig) -> Plan:
 def validate(params: ParameterSet, stand: StandConfig) -> list[Violation]:
     """The levels must escalate below the startup transient, and that below the shock."""
     violations = []
-    top_level = max(params["levels"])
+    levels = params["levels"]
+    if any(later <= earlier for earlier, later in pairwise(levels)):
+        written = ", ".join(f"{kip(level):g} kip" for level in levels)
+        violations.append(
+            Violation("levels", f"must rise from one level to the next, got {written}")
+        )
+    top_level = max(levels)
     if top_level >= params["peak_force"]:
         violations.append(
             Violation(

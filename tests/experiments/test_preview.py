@@ -65,6 +65,8 @@ def test_defaults_pass_preview(experiment: str, capsys: pytest.CaptureFixture[st
         ("load_tracking", "mean_force=110 kip", "mean_force", "rating"),
         ("passive_damping", "cycles=100000000", "plan", "days"),
         ("transverse", "cycles=999999999999999999999", "plan", "days"),
+        ("transient", "levels=30 kip, 10 kip", "levels", "must rise"),
+        ("transient", "levels=10 kip, 10 kip", "levels", "must rise"),
     ],
 )
 def test_out_of_rating_is_refused_naming_the_parameter(
