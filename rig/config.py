@@ -1118,6 +1118,11 @@ def _format_validation_error(source: str, exc: ValidationError, data: dict[str, 
 # --- cross-checks that span sections ---------------------------------------------------
 
 
+def whole_scans_rate_hz(scan_rate_hz: float, control_rate_hz: float) -> float:
+    """The scan rate the runner asks the card for: a whole number of scans per control tick."""
+    return max(1, round(scan_rate_hz / control_rate_hz)) * control_rate_hz
+
+
 def scan_rate_problem(clock_hz: float, scan_rate_hz: float, scanned: int) -> str | None:
     """Why the DAS16/330's pacer cannot scan `scanned` inputs at this rate, or None."""
     try:
@@ -1287,7 +1292,14 @@ def _check_channels(config: StandConfig, add: Callable[[str, str], None]) -> Non
                         f"already used by channels.{used_conditioner[slot]}",
                     )
                 used_conditioner[slot] = name
-    rate = config.acquisition.scan_rate_hz
+    asked_hz, control_hz = config.acquisition.scan_rate_hz, config.acquisition.control_rate_hz
+    rate = whole_scans_rate_hz(asked_hz, control_hz)
+    rounded = (
+        ""
+        if math.isclose(rate, asked_hz)
+        else f"{asked_hz:g} Hz is scanned as {rate:g} Hz ({round(rate / control_hz)} scans per"
+        f" {1e3 / control_hz:g} ms control tick), and "
+    )
     for name, device in config.devices.items():
         if not isinstance(device, Das16Device):
             continue
@@ -1297,7 +1309,7 @@ def _check_channels(config: StandConfig, add: Callable[[str, str], None]) -> Non
         scanned = max(inputs) - min(inputs) + 1
         problem = scan_rate_problem(device.clock_hz, rate, scanned)
         if problem is not None:
-            add("acquisition.scan_rate", f"{problem} on devices.{name}")
+            add("acquisition.scan_rate", f"{rounded}{problem} on devices.{name}")
     for name, drive_channel in config.drive_channels.items():
         if not is_unit(drive_channel.units):
             add(f"drive_channels.{name}.units", f"{drive_channel.units!r} is not a unit")

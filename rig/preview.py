@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from rig.config import Das16Device, StandConfig, scan_rate_problem
+from rig.config import Das16Device, StandConfig, scan_rate_problem, whole_scans_rate_hz
 from rig.sequence import HydraulicCommand, MotorCommand, Plan, Step, StepKind
 from rig.units import convert
 from rig.waveforms import JOIN_TOLERANCE, Jump, jumps, peak
@@ -128,7 +128,8 @@ def _check_scan_rate(stand: StandConfig, scan_rate_hz: float, result: PlanCheck)
         if not channels or not isinstance(device, Das16Device):
             continue
         scanned = channels[-1].input - channels[0].input + 1
-        problem = scan_rate_problem(device.clock_hz, scan_rate_hz, scanned)
+        paced_hz = whole_scans_rate_hz(scan_rate_hz, stand.acquisition.control_rate_hz)
+        problem = scan_rate_problem(device.clock_hz, paced_hz, scanned)
         if problem is not None:
             result.violations.append(Violation("scan_rate", f"{problem} (devices.{name})"))
 

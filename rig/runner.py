@@ -27,7 +27,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from rig.config import CONTROLLER_OK_LINE, StandConfig
+from rig.config import CONTROLLER_OK_LINE, StandConfig, whole_scans_rate_hz
 from rig.control import Pidf, PidfGains, RateLimiter
 from rig.safety import (
     ACTION_RANK,
@@ -350,7 +350,7 @@ class Runner:
         self._next_poll_s = 0.0
         self._saturated_reported: set[int] = set()
         self._pending_trips: list[Trip] = []
-        #: The stand's limits, watched from arming to the end of a controlled unload.
+        #: The stand's limits, watched from the first tick to the end of a controlled unload.
         self._stand_limits = LimitBank([self._detector(d) for d in stand.safety.limits.values()])
         #: The running step's own limits.
         self._step_limits = LimitBank([])
@@ -369,14 +369,16 @@ class Runner:
         self._destructive_confirmed = False
         self._acquiring = False
         self._blind = False
-        #: The drive is started and not enabled: the tick still cycles it (SYNC and its
-        #: TPDOs), so a drive that falls silent or faults is found in any plan, and the
+        #: The drive is started: the tick cycles it (SYNC and its TPDOs) even while it is
+        #: disabled, so a drive that falls silent or faults is found in any plan, and the
         #: drive's channels in the log are readings. The safe-state procedure takes it over.
         self._drive_idle_watch = False
         #: The drive's failure ended the run; the tick no longer cycles it.
         self._drive_lost = False
         #: That drive was enabled and still answers: it is stopping its motor by itself.
         self._drive_stops_itself = False
+        #: The interlocks held and the supply came up: from here the stand may carry load.
+        self._armed = False
         #: The controlled unload of the safe-state procedure is under way (its limits watched).
         self._unloading = False
         #: The supply was up when the unload began: losing it now is an interlock.
@@ -454,10 +456,8 @@ class Runner:
         """
         if self._configured:
             return self._scan_rate_hz
-        self._scans_per_tick = max(
-            1, round(self.options.scan_rate_hz / self.options.control_rate_hz)
-        )
-        requested = self._scans_per_tick * self.options.control_rate_hz
+        requested = whole_scans_rate_hz(self.options.scan_rate_hz, self.options.control_rate_hz)
+        self._scans_per_tick = round(requested / self.options.control_rate_hz)
         achieved = self.io.configure_acquisition(requested, self._scans_per_tick)
         self._scan_rate_hz = achieved
         self._dt_s = self._scans_per_tick / achieved
@@ -536,6 +536,7 @@ class Runner:
         )
 
     def _final_handoff(self) -> None:
+        """Hand the last rows to the sinks; a sink that fails then is noted, not raised."""
         try:
             self._handoff(force=True)
         except Exception as exc:
@@ -571,6 +572,7 @@ class Runner:
         self._wait_for_pressure()
         self._check_safety_chain(require_pressure=True)
         self.machine.fire("arm")
+        self._armed = True
         self._event("info", "state", "runner", "armed: interlocks closed, supply at pressure")
         if self.plan.uses_motor:
             self.io.drive.enable("velocity")
@@ -1294,6 +1296,7 @@ class Runner:
                 self._not_recorded(what, exc)
 
     def _not_recorded(self, what: str, exc: Exception) -> None:
+        """Note in the run's own events (not the failed sink) what could not be recorded."""
         self.events.append(
             Event(self.stand_time_s, "error", "recording", "runner", f"{what} not recorded: {exc}")
         )
@@ -1385,7 +1388,9 @@ class Runner:
                 self._blind = True  # the run ended before its scan started: nothing to watch
             elif lost_device == "daq":
                 self._go_blind(f"the scan failed ({cause})")
-            if not interlock and self._hydraulic.cylinder is not None and not self._blind:
+            # a stand never armed has carried no load: nothing to unload
+            loaded = self._armed and self._hydraulic.cylinder is not None
+            if not interlock and loaded and not self._blind:
                 self._stage("controlled unload", self._unload_under_control, done, unconfirmed)
             # valve to null and pump unloaded: after a controlled unload, or at once on an
             # interlock, a stuck valve or a lost loop, whatever the drive does next
@@ -1495,9 +1500,9 @@ class Runner:
         if self._motor.enabled and self._motor.mode == "velocity":
             self._motor.target = 0.0
         self._force_error.reset()
-        self._unloading = True
         self._unloading_under_pressure = self.io.read_interlocks().pressure_ok
         try:
+            self._unloading = True
             for _ in self._within_safe_state_time():
                 hydraulic.setpoint = limiter.toward(0.0)
                 self._safing_tick(control=True)

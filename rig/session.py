@@ -114,9 +114,11 @@ def run(
             faults=prepared.faults,
             realtime=request.realtime,
         )
-    except OSError as exc:
+    except (OSError, RigInputError) as exc:
         if created:
             out_dir.rmdir()
+        if isinstance(exc, RigInputError):
+            raise
         raise RigInputError(
             f"--backend {request.backend}: cannot open the stand's devices ({exc})"
         ) from None

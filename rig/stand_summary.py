@@ -155,10 +155,11 @@ def _channel_units(stand: StandConfig, name: str) -> str:
     return stand.drive_channels[name].units
 
 
-def _inputs_at(clock_hz: float, scan_rate_hz: float) -> int:
+def _inputs_at(clock_hz: float, scan_rate_hz: float, inputs: int) -> int:
     """How many inputs one card's pacer scans together at `scan_rate_hz` (0 if none)."""
     return next(
-        (n for n in range(16, 0, -1) if scan_rate_problem(clock_hz, scan_rate_hz, n) is None), 0
+        (n for n in range(inputs, 0, -1) if scan_rate_problem(clock_hz, scan_rate_hz, n) is None),
+        0,
     )
 
 
@@ -171,7 +172,7 @@ def requirement_rows(stand: StandConfig) -> list[dict[str, Any]]:
     single_ended = sum(card.inputs for card in cards if card.mux == "single-ended")
     held = sum(card.inputs for card in cards if card.sample_hold)
     fast_capacity = sum(
-        _inputs_at(card.clock_hz, requirement.fast_channel_rate_hz) for card in cards
+        _inputs_at(card.clock_hz, requirement.fast_channel_rate_hz, card.inputs) for card in cards
     )
     inputs_text = f"{differential} differential"
     if single_ended:

@@ -24,7 +24,7 @@ __all__ = [
 ]
 
 
-def open_port_io(kind: str, path: str = "/dev/port") -> PortIO:
+def open_port_io(kind: str, path: str = "/dev/port") -> DevPortIO:
     """Open the port-I/O transport `kind` ("port-io" is the only hardware one)."""
     if kind != "port-io":
         raise ValueError(f"transport kind: expected 'port-io' for register access, got {kind!r}")

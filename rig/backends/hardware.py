@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Callable
+
+import can
+
 from drivers.conditioner import ConditionerDriver, ConditionerParams
 from drivers.das16_330 import Das16Driver
 from drivers.dda06 import Dda06Driver
 from drivers.drive402 import Cia402Driver
+from drivers.errors import DeviceError
 from drivers.transports import open_port_io
 from drivers.transports.can_bus import open_can_bus
-from drivers.transports.port_io import PortIO
+from drivers.transports.port_io import DevPortIO
 from drivers.transports.serial_line import open_serial_line
 from rig.backends.common import cia402, das16, dda06, peak_torque_nm
 from rig.backends.stand_io import (
@@ -51,11 +57,30 @@ class HardwareOperator(TerminalOperator):
 
 
 def build_hardware_stand(stand: StandConfig) -> DriverStand:
-    """The drivers over the stand's real transports."""
+    """The drivers over the stand's real transports; one that cannot be opened is refused.
+
+    What was opened before the failure is closed again, so a refused run
+    leaves no port, bus or line held.
+    """
+    opened: list[Callable[[], None]] = []
+    try:
+        return _open_hardware(stand, opened)
+    except (OSError, DeviceError, can.CanError) as exc:
+        for close in reversed(opened):
+            with contextlib.suppress(Exception):
+                close()
+        raise RigInputError(
+            f"--backend hardware: cannot open the stand's devices ({exc})"
+        ) from None
+
+
+def _open_hardware(stand: StandConfig, opened: list[Callable[[], None]]) -> DriverStand:
     _, das_device, das_params = das16(stand)
     _, aio_device, aio_params = dda06(stand)
     das_port = _port(das_device.transport.hardware, "daq")
+    opened.append(das_port.close)
     aio_port = _port(aio_device.transport.hardware, "aio")
+    opened.append(aio_port.close)
     daq = Das16Driver(das_port, das_params)
     daq.open()
     aio = Dda06Driver(aio_port, aio_params)
@@ -65,6 +90,7 @@ def build_hardware_stand(stand: StandConfig) -> DriverStand:
     if not isinstance(can_transport, CanTransport):
         raise RigInputError(f"devices.{drive_name}.transport.hardware: expected a CAN transport")
     bus = open_can_bus(can_transport.interface, can_transport.channel, can_transport.bitrate)
+    opened.append(bus.shutdown)
     drive = DriveAdapter(
         Cia402Driver(bus, drive_params),
         stand.gear.ratio,
@@ -79,6 +105,7 @@ def build_hardware_stand(stand: StandConfig) -> DriverStand:
         if not isinstance(serial, SerialTransport):
             raise RigInputError(f"devices.{name}.transport.hardware: expected a serial transport")
         line = open_serial_line(serial.port, serial.baudrate)
+        opened.append(line.close)
         conditioners[name] = ConditionerDriver(
             line, ConditionerParams(slots=device.channels), name=name
         )
@@ -90,11 +117,11 @@ def build_hardware_stand(stand: StandConfig) -> DriverStand:
         drive,
         ConditionerAdapter(conditioners, conditioner_slots(stand), background=True),
         HardwareOperator(),
-        closers=[bus.shutdown],
+        closers=[bus.shutdown, das_port.close, aio_port.close],
     )
 
 
-def _port(transport: object, name: str) -> PortIO:
+def _port(transport: object, name: str) -> DevPortIO:
     if not isinstance(transport, PortIoTransport):
         raise RigInputError(f"devices.{name}.transport.hardware: expected port-io")
     return open_port_io(transport.kind, transport.path)

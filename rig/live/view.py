@@ -5,8 +5,9 @@ gathered `_BATCH_S` of sample time and `_BATCH_WALL_S` of wall time has
 passed since its last batch, its blocks are joined and queued (bounded) for
 a viewer thread, which decimates each series to at most `max_rate_hz` points per
 second and sends each series of the batch with one `send_columns`. The
-screen may lag; the log never does: when the queue is full a batch is
-skipped for the view only, and the view says so in its events log.
+screen may lag; the log never does: when the queue is full a batch or an
+event text is skipped for the view only, and the view says so in its
+events log. A viewer thread that fails only drains the queue from then on.
 """
 
 from __future__ import annotations
@@ -50,8 +51,6 @@ _BATCH_WALL_S = 0.1
 
 #: Seconds `close` waits for the sinks; a viewer that went away must not hold up the run.
 _CLOSE_TIMEOUT_S = 10.0
-#: Seconds an event text waits for room in the queue before it is left out of the view.
-_TEXT_WAIT_S = 0.5
 
 _log = logging.getLogger(__name__)
 
@@ -120,9 +119,10 @@ class LiveView:
         self.max_rate_hz = max_rate_hz
         self.block_when_full = block_when_full
         self.skipped_blocks = 0
+        self.skipped_texts = 0
         #: Why the viewer thread stopped sending, if it did; the run goes on without the view.
         self.failure: Exception | None = None
-        self._reported_skips = 0
+        self._reported_skips = (0, 0)
         self._groups = {group.name: group for group in groups}
         self._next_start = dict.fromkeys(self._groups, 0)
         self._gathered: dict[str, list[np.ndarray]] = {name: [] for name in self._groups}
@@ -224,11 +224,11 @@ class LiveView:
     # --- internals ---------------------------------------------------------------------------
 
     def _put_text(self, item: _Text) -> None:
-        """Texts are small and rare: they wait a little for room rather than being skipped."""
+        """Queue an event text; on the tick a full queue leaves it out of the view, not the log."""
         try:
-            self._queue.put(item, timeout=None if self.block_when_full else _TEXT_WAIT_S)
+            self._queue.put(item, block=self.block_when_full)
         except queue.Full:
-            self.skipped_blocks += 1
+            self.skipped_texts += 1
 
     def _run(self) -> None:
         """Viewer thread: send each batch and text; after a failure, only drain the queue.
@@ -253,10 +253,15 @@ class LiveView:
             self._send_block(item)
         elif isinstance(item, _Text):
             self._log_text(item)
-        if self.skipped_blocks > self._reported_skips:
-            skipped = self.skipped_blocks - self._reported_skips
-            self._reported_skips = self.skipped_blocks
-            message = f"live view skipped {skipped} batches to keep up (the log has them all)"
+        skipped = (self.skipped_blocks, self.skipped_texts)
+        if skipped != self._reported_skips:
+            batches = self.skipped_blocks - self._reported_skips[0]
+            texts = self.skipped_texts - self._reported_skips[1]
+            self._reported_skips = skipped
+            message = (
+                f"live view skipped {batches} batches and {texts} event texts to keep up"
+                " (the log has them all)"
+            )
             self._log_text(_Text(self._latest_time_s(), "WARN", message))
 
     def _latest_time_s(self) -> float:

@@ -60,7 +60,14 @@ CASES: list[tuple[str, Mutation, str]] = [
     (
         "scan-rate-the-pacer-cannot-make",
         _set("acquisition.scan_rate", "25.3 kHz"),
-        "acquisition.scan_rate: 25300 Hz cannot be made",
+        "acquisition.scan_rate: 25300 Hz is scanned as 25000 Hz (25 scans per 1 ms control tick),"
+        " and 25000 Hz cannot be made",
+    ),
+    # checked at the rate the runner asks for: a whole number of scans per 1 ms tick
+    (
+        "scan-rate-rounded-to-whole-scans",
+        _set("acquisition.scan_rate", "12501 Hz"),
+        "acquisition.scan_rate: 12501 Hz is scanned as 13000 Hz",
     ),
     ("sensor-beyond-input-range", _set("devices.daq1.input_range", "±5 V"), "thrust_rod.range"),
     ("ssh-gain-overdrives-input", _set("channels.thrust_rod.ssh_gain", 10), "thrust_rod.range"),

@@ -134,5 +134,6 @@ def test_a_drive_the_plan_leaves_disabled_is_still_watched(spec: str, tmp_path: 
     assert (trip.kind, trip.source) == ("device", "drive")
     assert trip.t_s == pytest.approx(3.5, abs=2e-3)
     (safe,) = [event for event in result.events if event.kind == "safe"]
-    assert "controlled unload" in safe.message and "supply vented" in safe.message, safe.message
+    assert "(controlled unload," in safe.message and "supply vented" in safe.message, safe.message
+    assert "not confirmed: controlled unload" not in safe.message
     assert 0 <= safe_after(result, 3.5) <= 1.0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import threading
 from collections import defaultdict
 from pathlib import Path
 
@@ -184,3 +185,24 @@ def test_a_view_that_fails_keeps_taking_blocks_and_texts_and_closes(
             live.event(tick / 1000, "info", "state", "runner", "tick")
     live.close()
     assert isinstance(live.failure, RuntimeError)
+
+
+def test_a_stuck_viewer_never_holds_up_the_tick(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    released = threading.Event()
+
+    def stuck(self: LiveView, block: object) -> None:
+        released.wait()
+
+    monkeypatch.setattr(LiveView, "_send_block", stuck)
+    group = ClockedGroup("control", "control", 1000.0, [ChannelSpec("feedback", "lbf")])
+    live = LiveView(tmp_path / "run.rrd", "stuck", [group], queue_blocks=4)
+    for tick in range(200):  # the viewer takes one batch and sticks on it; the queue fills
+        live.append("control", np.array([[float(tick)]]))
+        live._hand_over("control")
+        live.event(tick / 1000, "trip", "limit", "safety", "an event the view cannot take")
+    assert live.skipped_blocks > 0 and live.skipped_texts > 0
+    released.set()
+    live.close()
+    assert live.failure is None

@@ -488,7 +488,8 @@ def test_a_drive_lost_while_disabled_trips_and_the_load_is_unloaded_under_contro
     assert trip.source == "drive" and trip.t_s == pytest.approx(1.0, abs=2e-3)
     safe = safe_event(outcome)
     # the load stayed under control: it is ramped down, not held by a nulled valve
-    assert "controlled unload" in safe.message and "supply vented" in safe.message
+    assert "(controlled unload," in safe.message and "supply vented" in safe.message
+    assert "not confirmed: controlled unload" not in safe.message
     assert fake.valve_current_a == 0.0
     assert not fake.lines["pump_run"] and not fake.lines["unload_valve"]
 
@@ -500,7 +501,7 @@ def test_a_drive_lost_while_enabled_nulls_the_valve_at_once() -> None:
     assert "controlled unload" not in safe_event(outcome).message
 
 
-def test_a_disabled_drive_is_read_every_can_cycle_into_the_log() -> None:
+def test_a_disabled_drive_is_cycled_every_can_cycle() -> None:
     fake = FakeStand(STAND)
     readings: list[str] = []
     sync = fake.drive.sync
@@ -662,3 +663,43 @@ def test_a_stand_without_the_watchdog_line_pulses_nothing() -> None:
     fake = FakeStand(stand)
     assert Runner(fake, stand, ramp_hold_plan(), options()).execute().status == "completed"
     assert "controller_ok" not in fake.lines
+
+
+def test_a_run_stopped_before_arming_has_nothing_to_unload() -> None:
+    fake = FakeStand(STAND)
+    runner = Runner(fake, STAND, ramp_hold_plan(), options())
+    original = fake.read_block
+
+    def read_block():  # type: ignore[no-untyped-def]
+        if fake.clock[0] >= 0.03:  # in the set-up, before the pump starts
+            runner.terminate()
+        return original()
+
+    fake.read_block = read_block  # type: ignore[method-assign]
+    fake.estop_open_at_s = 0.0  # an open e-stop before arming is no finding
+    outcome = runner.execute()
+    assert outcome.status == "aborted"
+    safe = safe_event(outcome)
+    assert safe.severity == "info" and "controlled unload" not in safe.message, safe.message
+    assert not [e for e in outcome.events if e.severity == "trip"]
+    assert_safe(fake)
+
+
+def test_a_read_that_fails_as_the_unload_begins_leaves_no_unload_watch_behind() -> None:
+    fake = FakeStand(STAND)
+    runner = Runner(fake, STAND, ramp_hold_plan(), options())
+    terminated_at(fake, runner, 1.2)
+    original = fake.read_interlocks
+    failures = {"left": 0}
+
+    def read_interlocks():  # type: ignore[no-untyped-def]
+        if runner.machine.state.name == "SAFING" and failures["left"] == 0:
+            failures["left"] = -1  # the first read of the safe state fails, once
+            raise OSError("DIO read failed")
+        return original()
+
+    fake.read_interlocks = read_interlocks  # type: ignore[method-assign]
+    outcome = runner.execute()
+    assert not runner._unloading
+    assert "supply vented" in safe_event(outcome).message
+    assert_safe(fake)

@@ -10,11 +10,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import can
 import h5py
 import pytest
 
 import rig.session
 from experiments.common import ExperimentDefinition
+from rig.backends import hardware
+from rig.config import load_stand
 from rig.errors import RigInputError
 from rig.live.view import LiveView
 from rig.planning import RunRequest
@@ -148,3 +151,32 @@ def test_devices_that_cannot_be_opened_are_refused_and_leave_no_folder(
     with pytest.raises(RigInputError, match="cannot open the stand's devices"):
         short_run(out)
     assert not out.exists()
+
+
+def test_a_hardware_stand_that_cannot_be_opened_closes_what_it_opened(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    closed: list[str] = []
+
+    class Port:
+        """A port transport that only notes being closed (the cards' checks are skipped)."""
+
+        def __init__(self, name: str) -> None:
+            self.name = name
+
+        def close(self) -> None:
+            closed.append(self.name)
+
+    ports = iter(["daq", "aio"])
+    monkeypatch.setattr(hardware, "open_port_io", lambda kind, path: Port(next(ports)))
+    monkeypatch.setattr(hardware.Das16Driver, "open", lambda self: None)
+    monkeypatch.setattr(hardware.Dda06Driver, "open", lambda self: None)
+
+    def no_interface(*args: object) -> None:
+        raise can.CanInitializationError("socketcan: no such device can0")
+
+    monkeypatch.setattr(hardware, "open_can_bus", no_interface)
+    stand = load_stand(Path(__file__).resolve().parents[2] / "configs" / "stand.toml")
+    with pytest.raises(RigInputError, match=r"cannot open the stand's devices .*can0"):
+        hardware.build_hardware_stand(stand)
+    assert closed == ["aio", "daq"]
