@@ -9,6 +9,7 @@ analysis of the run's own log stored in `/results`.
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import logging
 import math
@@ -263,15 +264,16 @@ def _close_outputs(
         except Exception as exc:
             _log.warning("live view: could not close (%s)", exc)
         if live.failure is not None and events is not None:
-            events.append(
-                Event(
-                    events[-1].t_s if events else 0.0,
-                    "warning",
-                    "live-view",
-                    "live view",
-                    f"the live view stopped during the run ({live.failure}); the log has it all",
-                )
+            stopped = Event(
+                events[-1].t_s if events else 0.0,
+                "warning",
+                "live-view",
+                "live view",
+                f"the live view stopped during the run ({live.failure}); the log has it all",
             )
+            events.append(stopped)
+            with contextlib.suppress(Exception):  # a log that failed says so below
+                recorder.event(*astuple(stopped))
     try:
         recorder.close(status)
     except Exception as exc:

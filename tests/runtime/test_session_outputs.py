@@ -54,6 +54,8 @@ def test_a_live_view_that_fails_leaves_the_run_and_its_log_whole(
     assert "viewer went away" in note.message
     with h5py.File(result.log, "r") as log:
         assert log["status"][()].decode() == "completed"
+        kinds = [row["kind"].decode() for row in log["events"][()]]
+        assert "live-view" in kinds
 
 
 def test_a_log_that_fails_mid_run_ends_it_safe_and_reported(
