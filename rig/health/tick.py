@@ -59,6 +59,20 @@ class TickMonitor:
         )
         self._expected_t_s = math.nan
         self._block = np.empty((4, 1))
+        self._load_kernels()
+
+    def _load_kernels(self) -> None:
+        """Run one sample through the monitor now, then start it afresh.
+
+        The numba kernels load (or, on a fresh install, compile) on their first
+        call: tens of milliseconds even from the cache. Here that is before the
+        run, not in the tick's first hand-off with the motor on, where it would
+        outlast what the DAQ's FIFO holds (8 ms at the stand's scan).
+        """
+        zero = np.zeros(1)
+        self.update_block(0.0, zero, zero, zero, zero)
+        self.monitor.restart(0.0)
+        self._expected_t_s = math.nan
 
     @classmethod
     def for_machine(
