@@ -38,7 +38,7 @@ class SteppedClock:
         return self.now_s
 
 
-def test_lateness_is_measured_from_the_first_tick_and_summarised() -> None:
+def test_lateness_is_measured_from_the_closest_tick_and_summarised() -> None:
     clock = SteppedClock()
     lateness = TickLateness(clock=clock)
     late_by_s = [0.0] * 98 + [0.002, 0.004]
@@ -51,6 +51,21 @@ def test_lateness_is_measured_from_the_first_tick_and_summarised() -> None:
     assert summary.median_ms == pytest.approx(0.0, abs=BIN_S * 1e3)
     assert summary.p99_ms == pytest.approx(2.0, abs=BIN_S * 1e3)
     assert summary.max_ms == pytest.approx(4.0)
+
+
+def test_a_first_tick_that_came_late_is_late_itself_and_hides_no_other() -> None:
+    """The stand's clock ran 9 ms before the first tick; later ticks are on time but one."""
+    clock = SteppedClock()
+    lateness = TickLateness(clock=clock)
+    late_by_s = [0.009] + [0.0] * 98 + [0.004]
+    for tick, late_s in enumerate(late_by_s):
+        clock.now_s = 100.0 + tick * 1e-3 + late_s
+        lateness.tick_done(5.0 + tick * 1e-3)
+    summary = lateness.summary()
+    assert summary is not None
+    assert summary.median_ms == pytest.approx(0.0, abs=BIN_S * 1e3)
+    assert summary.max_ms == pytest.approx(9.0)
+    assert summary.p99_ms == pytest.approx(4.0, abs=BIN_S * 1e3)
 
 
 def test_a_loop_that_falls_behind_shows_growing_lateness() -> None:
