@@ -290,7 +290,27 @@ class Das16Driver:
         port.outb(base + _COUNTER_CONTROL, _COUNTER2_MODE2)
         self._write_count(_COUNTER2, timing.divisor2)
         self.timing = timing
+        self._load_decoder()
         return timing
+
+    def _load_decoder(self) -> None:
+        """Run the decode kernel once on no scans, before the pacer starts.
+
+        numba loads (or, with no cache, compiles) it on its first call: from
+        milliseconds to most of a second, which the FIFO does not hold once
+        the pacer runs.
+        """
+        columns = self._columns.size
+        _decode_block(
+            np.empty((0, self._scanned), dtype=np.uint16),
+            self._expected_channels,
+            self._columns,
+            self._volts_per_code,
+            self._volts_at_zero,
+            np.empty((0, columns), dtype=np.uint16),
+            np.empty((0, columns)),
+            np.empty(columns, dtype=np.bool_),
+        )
 
     def start(self) -> None:
         """Start paced conversions; scan 0 is the first after this call."""

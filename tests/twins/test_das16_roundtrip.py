@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from drivers import das16_330
 from drivers.das16_330 import (
     GAIN_CODE_RANGES_V,
     Das16Driver,
@@ -242,3 +243,23 @@ def test_the_cards_four_digital_lines() -> None:
     assert twin.digital_outputs == 0b0110
     with pytest.raises(ValueError, match=r"^value: "):
         driver.write_digital_outputs(16)
+
+
+def test_the_decode_kernel_is_ready_before_the_pacer_starts(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """configure_scan calls it once, with the very types a paced read uses: no load on a read."""
+    calls: list[tuple[object, ...]] = []
+    decode = das16_330._decode_block
+
+    def recording(*arguments: np.ndarray) -> bool:
+        calls.append(tuple((a.dtype, a.ndim, a.flags.c_contiguous) for a in arguments))
+        return bool(decode(*arguments))
+
+    monkeypatch.setattr(das16_330, "_decode_block", recording)
+    driver, _, _ = make_card(constant_source([0.5] * 16))
+    driver.configure_scan([0, 1, 2], 5000.0, 8)
+    assert len(calls) == 1, "the kernel ran in configure_scan, before start()"
+    driver.start()
+    driver.read_block(5)
+    assert calls[1] == calls[0], "the read passes the types the kernel was readied for"
