@@ -557,9 +557,10 @@ class Runner:
         if self._hydraulic.cylinder is not None:
             operator.fit_cylinder(self._hydraulic.cylinder)
         self.configure_acquisition()
+        # the drive's SDO set-up first: once the pacer runs, the FIFO holds milliseconds
+        self.io.drive.start()
         self.io.start_acquisition()
         self._acquiring = True
-        self.io.drive.start()
         self._drive_idle_watch = True
         self._settle(0.05)
         for index, step in enumerate(self.plan.preflight):

@@ -20,9 +20,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 #: Histogram bin width, and the span of offsets either side of the first tick's it holds:
-#: 10 µs bins over ±0.5 s; the end bins take what lies beyond.
+#: 10 µs bins over ±2 s. The end bins take what lies beyond, and are read as the
+#: smallest and the largest offset of the run.
 BIN_S = 10e-6
-SPAN_S = 0.5
+SPAN_S = 2.0
 
 
 @dataclass(frozen=True)
@@ -56,7 +57,7 @@ class TickLateness:
 
     def __init__(self, clock: Callable[[], float] = time.perf_counter) -> None:
         self._clock = clock
-        self._half_bins = int(SPAN_S / BIN_S)
+        self._half_bins = round(SPAN_S / BIN_S)
         self._bins = [0] * (2 * self._half_bins + 1)
         self._anchor: tuple[float, float] | None = None
         self._ticks = 0
@@ -92,9 +93,14 @@ class TickLateness:
         """Lateness at the middle of the bin holding the `fraction` quantile (within 0..max)."""
         wanted = fraction * self._ticks
         seen = 0
+        last = len(self._bins) - 1
         for index, count in enumerate(self._bins):
             seen += count
             if seen >= wanted and count:
+                if index == 0:
+                    return 0.0  # below the span: read as the smallest offset
+                if index == last:
+                    return max_s  # above it: read as the largest
                 middle_s = (index - self._half_bins + 0.5) * BIN_S
                 return min(max(middle_s - self._smallest_s, 0.0), max_s)
         return max_s

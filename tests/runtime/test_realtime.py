@@ -68,6 +68,22 @@ def test_a_first_tick_that_came_late_is_late_itself_and_hides_no_other() -> None
     assert summary.p99_ms == pytest.approx(4.0, abs=BIN_S * 1e3)
 
 
+@pytest.mark.parametrize("first_late_s", [0.6, 2.5])
+def test_a_first_tick_later_than_the_histogram_spans_still_leaves_the_rest_on_time(
+    first_late_s: float,
+) -> None:
+    clock = SteppedClock()
+    lateness = TickLateness(clock=clock)
+    for tick in range(100):
+        clock.now_s = 100.0 + tick * 1e-3 + (first_late_s if tick == 0 else 0.0)
+        lateness.tick_done(5.0 + tick * 1e-3)
+    summary = lateness.summary()
+    assert summary is not None
+    assert summary.median_ms == pytest.approx(0.0, abs=BIN_S * 1e3)
+    assert summary.p99_ms == pytest.approx(0.0, abs=BIN_S * 1e3)
+    assert summary.max_ms == pytest.approx(first_late_s * 1e3)
+
+
 def test_a_loop_that_falls_behind_shows_growing_lateness() -> None:
     clock = SteppedClock()
     lateness = TickLateness(clock=clock)
