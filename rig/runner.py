@@ -18,12 +18,13 @@ which reaches the safe state within a bounded time and logs why.
 from __future__ import annotations
 
 import math
+import queue
 import threading
 import traceback
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import partial
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeVar, cast
 
 import numpy as np
 
@@ -52,12 +53,23 @@ from rig.sequence import (
     Step,
     StepKind,
 )
-from rig.stand import AnalogBlock, DeviceFaultError, DeviceSilentError, DriveReading, StandIO
+from rig.stand import (
+    AnalogBlock,
+    DeviceFaultError,
+    DeviceSilentError,
+    DriveReading,
+    ShuntResult,
+    StandIO,
+)
 from rig.tick_lateness import LatenessSummary, TickLateness
 from rig.units import conversion_factor
 
 #: Ticks of control and drive rows gathered before one hand-off to the recorder and view.
 HANDOFF_TICKS = 200
+
+T = TypeVar("T")
+#: How a call made beside the loop asks for work done on the loop's thread (and its result).
+InLoop = Callable[[Callable[[], Any]], Any]
 #: How long the supply may take to reach pressure after the pump is loaded.
 PRESSURE_TIMEOUT_S = 5.0
 #: Drive speed under which a quick stop counts as finished, screw rev/s.
@@ -766,15 +778,15 @@ class Runner:
         settings.pop("parameter", None)
         settings.pop("flow_limited_ok", None)
         if "side_load_n" in settings:
-            self.io.operator.set_side_load(float(settings.pop("side_load_n")))
+            self._beside_the_loop(partial(self._set_side_load, float(settings.pop("side_load_n"))))
             self._settle(0.1)
         for channel in settings.pop("zero", ()):
-            removed = self.io.conditioners.zero(channel)
+            removed = self._beside_the_loop(partial(self._zero, channel))
             self._event("info", "zero", channel, f"auto-zero removed {removed * 1e3:.3f} mV")
         failed = []
         for channel in settings.pop("shunt_check", ()):
             self._settle(0.02)
-            result = self.io.conditioners.shunt_check(channel, partial(self._measure, channel))
+            result = self._beside_the_loop(partial(self._shunt_check, channel))
             verdict = "pass" if result.passed else "FAIL"
             self._event(
                 "info" if result.passed else "error",
@@ -794,6 +806,68 @@ class Runner:
                 "aborted", f"shunt calibration failed on {', '.join(failed)}", True, "shunt-cal"
             )
         return "completed"
+
+    def _set_side_load(self, load_n: float, in_loop: InLoop) -> None:
+        """The side-load rod turned to `load_n` (on the hardware, by the operator, asked)."""
+        self.io.operator.set_side_load(load_n)
+
+    def _zero(self, channel: str, in_loop: InLoop) -> float:
+        """The conditioner's auto-zero of `channel`; the volts it removed."""
+        return self.io.conditioners.zero(channel)
+
+    def _shunt_check(self, channel: str, in_loop: InLoop) -> ShuntResult:
+        """The conditioner's shunt check; the channel is measured on the loop's thread."""
+        return self.io.conditioners.shunt_check(
+            channel, lambda: float(in_loop(partial(self._measure, channel)))
+        )
+
+    def _beside_the_loop(self, action: Callable[[InLoop], T]) -> T:
+        """A blocking device or operator call, made while the loop keeps reading the scan.
+
+        On a paced stand (the hardware, or `--realtime`) `action` runs on its
+        own thread and the loop ticks meanwhile: a serial exchange at 9600
+        baud or an operator's answer outlasts what the DAQ's FIFO holds. What
+        `action` needs from the loop (a measurement over ticks) it asks for
+        through the `in_loop` it is given, which runs it on the loop's thread.
+        On the simulated stand run as fast as possible, it runs in the
+        caller, at a definite simulated time.
+        """
+        if not self.options.paced:
+            return action(lambda work: work())
+        asked: queue.Queue[tuple[Callable[[], Any], queue.Queue[tuple[bool, Any]]]]
+        asked = queue.Queue()
+        finished: queue.Queue[tuple[bool, Any]] = queue.Queue()
+
+        def in_loop(work: Callable[[], Any]) -> Any:
+            answer: queue.Queue[tuple[bool, Any]] = queue.Queue()
+            asked.put((work, answer))
+            ok, value = answer.get()
+            if not ok:
+                raise value
+            return value
+
+        def run() -> None:
+            try:
+                finished.put((True, action(in_loop)))
+            except BaseException as exc:  # handed to the loop's thread, raised there
+                finished.put((False, exc))
+
+        threading.Thread(target=run, name="rig-device-call", daemon=True).start()
+        while finished.empty():
+            try:
+                work, answer = asked.get_nowait()
+            except queue.Empty:
+                self._tick(control=False)
+                continue
+            try:
+                answer.put((True, work()))
+            except BaseException as exc:
+                answer.put((False, exc))
+                raise
+        ok, value = finished.get()
+        if not ok:
+            raise value
+        return cast(T, value)
 
     def _measure(self, channel: str, duration_s: float = 0.05) -> float:
         """Mean of a channel over a short stretch of ticks (the loops stay as they are)."""

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import threading
+import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -702,4 +704,59 @@ def test_a_read_that_fails_as_the_unload_begins_leaves_no_unload_watch_behind() 
     outcome = runner.execute()
     assert not runner._unloading
     assert "supply vented" in safe_event(outcome).message
+    assert_safe(fake)
+
+
+def test_on_a_paced_stand_blocking_pre_flight_calls_run_beside_the_loop() -> None:
+    """A zero and a shunt check that each take a while: the scan is read all the while,
+    and only ever on the loop's thread (the shunt's measurement is handed back to it)."""
+    fake = FakeStand(STAND)
+    loop_thread = threading.current_thread()
+    readers: set[threading.Thread] = set()
+    read_during_calls = {"zero": 0, "shunt": 0}
+    in_call: list[str] = []
+    read_block, zero, shunt_check = (
+        fake.read_block,
+        fake.conditioners.zero,
+        fake.conditioners.shunt_check,
+    )
+
+    def reading():  # type: ignore[no-untyped-def]
+        readers.add(threading.current_thread())
+        if in_call:
+            read_during_calls[in_call[-1]] += 1
+        return read_block()
+
+    def slow(name: str, call: Callable[..., object]) -> Callable[..., object]:
+        def wrapped(*args: object) -> object:
+            in_call.append(name)
+            try:
+                time.sleep(0.05)  # a serial exchange at 9600 baud
+                return call(*args)
+            finally:
+                in_call.pop()
+
+        return wrapped
+
+    fake.read_block = reading  # type: ignore[method-assign]
+    fake.conditioners.zero = slow("zero", zero)  # type: ignore[method-assign]
+    fake.conditioners.shunt_check = slow("shunt", shunt_check)  # type: ignore[method-assign]
+    plan = Plan("test", (set_device("cal", zero=["thrust_rod"], shunt_check=["thrust_rod"]),))
+    outcome = Runner(fake, STAND, plan, options(paced=True)).execute()
+    assert outcome.status == "completed", outcome.cause
+    assert readers == {loop_thread}
+    assert read_during_calls["zero"] > 0 and read_during_calls["shunt"] > 0
+    assert any(e.kind == "shunt-cal" and "pass" in e.message for e in outcome.events)
+
+
+def test_a_paced_pre_flight_call_that_fails_fails_the_run_on_the_loop_s_thread() -> None:
+    fake = FakeStand(STAND)
+
+    def broken(channel: str) -> float:
+        raise DeviceSilentError("bridge_conditioner", "no reply to ZERO")
+
+    fake.conditioners.zero = broken  # type: ignore[method-assign]
+    plan = Plan("test", (set_device("cal", zero=["thrust_rod"]),))
+    outcome = Runner(fake, STAND, plan, options(paced=True)).execute()
+    assert outcome.status == "tripped" and "no reply to ZERO" in outcome.cause
     assert_safe(fake)
