@@ -67,6 +67,9 @@ from rig.units import conversion_factor
 #: Ticks of control and drive rows gathered before one hand-off to the recorder and view.
 HANDOFF_TICKS = 200
 
+#: How long a call beside the loop has to unwind (a shunt switched off) when the run ends.
+CALL_UNWIND_S = 1.0
+
 T = TypeVar("T")
 #: How a call made beside the loop asks for work done on the loop's thread (and its result).
 InLoop = Callable[[Callable[[], Any]], Any]
@@ -397,6 +400,8 @@ class Runner:
         self._unloading_under_pressure = False
         #: What the safety checks found during the unload, each logged once.
         self._unload_findings: set[str] = set()
+        #: Blocking calls now running beside the loop (`_beside_the_loop`).
+        self._calls_beside = 0
         #: The safe-state procedure has asked the drive to stop.
         self._drive_stopping = False
         self._ticks = 0
@@ -837,14 +842,21 @@ class Runner:
         asked: queue.Queue[tuple[Callable[[], Any], queue.Queue[tuple[bool, Any]]]]
         asked = queue.Queue()
         finished: queue.Queue[tuple[bool, Any]] = queue.Queue()
+        loop_left = threading.Event()
 
         def in_loop(work: Callable[[], Any]) -> Any:
             answer: queue.Queue[tuple[bool, Any]] = queue.Queue()
             asked.put((work, answer))
-            ok, value = answer.get()
-            if not ok:
-                raise value
-            return value
+            while True:
+                if loop_left.is_set():  # the run ended: let the call unwind (shunt off, …)
+                    raise RuntimeError("the run ended while this call was waiting for the loop")
+                try:
+                    ok, value = answer.get(timeout=0.05)
+                except queue.Empty:
+                    continue
+                if not ok:
+                    raise value
+                return value
 
         def run() -> None:
             try:
@@ -852,18 +864,29 @@ class Runner:
             except BaseException as exc:  # handed to the loop's thread, raised there
                 finished.put((False, exc))
 
-        threading.Thread(target=run, name="rig-device-call", daemon=True).start()
-        while finished.empty():
-            try:
-                work, answer = asked.get_nowait()
-            except queue.Empty:
-                self._tick(control=False)
-                continue
-            try:
-                answer.put((True, work()))
-            except BaseException as exc:
-                answer.put((False, exc))
-                raise
+        worker = threading.Thread(target=run, name="rig-device-call", daemon=True)
+        worker.start()
+        self._calls_beside += 1
+        try:
+            while finished.empty():
+                try:
+                    work, answer = asked.get_nowait()
+                except queue.Empty:
+                    self._tick(control=True)
+                    continue
+                try:
+                    answer.put((True, work()))
+                except BaseException as exc:
+                    answer.put((False, exc))
+                    raise
+        except BaseException:
+            loop_left.set()
+            worker.join(timeout=CALL_UNWIND_S)
+            if not finished.empty() and not (left := finished.get())[0]:
+                self._event("warning", "device", "runner", f"a call ended with the run: {left[1]}")
+            raise
+        finally:
+            self._calls_beside -= 1
         ok, value = finished.get()
         if not ok:
             raise value
@@ -1134,8 +1157,8 @@ class Runner:
             raise _StopRunError("aborted", "terminated (SIGTERM)", False, "abort")
         if interrupts >= 2:
             raise _StopRunError("aborted", "interrupted twice (Ctrl-C)", False, "abort")
-        if self.machine.state is not RunState.RUNNING:
-            return
+        if self.machine.state is not RunState.RUNNING or self._calls_beside:
+            return  # a hold asks the operator: not while a call beside the loop may be asking
         if interrupts == 1:
             self._hold("held by Ctrl-C", scripted_resume=True)
         elif self._hold_reason is not None:

@@ -27,7 +27,7 @@ from rig.sequence import (
     ramp,
     set_device,
 )
-from rig.stand import DeviceSilentError, DriveReading
+from rig.stand import DeviceSilentError, DriveReading, ShuntResult
 from rig.waveforms import Hold, Sine
 from tests.runtime.fake_stand import FakeStand
 
@@ -759,4 +759,58 @@ def test_a_paced_pre_flight_call_that_fails_fails_the_run_on_the_loop_s_thread()
     plan = Plan("test", (set_device("cal", zero=["thrust_rod"]),))
     outcome = Runner(fake, STAND, plan, options(paced=True)).execute()
     assert outcome.status == "tripped" and "no reply to ZERO" in outcome.cause
+    assert_safe(fake)
+
+
+def test_a_run_that_ends_during_a_call_beside_the_loop_lets_the_call_unwind() -> None:
+    """SIGTERM between the shunt check's two measurements: the shunt is still switched off."""
+    fake = FakeStand(STAND)
+    runner = Runner(
+        fake,
+        STAND,
+        Plan("test", (set_device("cal", shunt_check=["thrust_rod"]),)),
+        options(paced=True),
+    )
+    shunt = {"on": False}
+    workers: list[threading.Thread] = []
+
+    def shunt_check(channel: str, measure: Callable[[], float]) -> ShuntResult:
+        workers.append(threading.current_thread())
+        shunt["on"] = True
+        try:
+            before = measure()
+            runner.terminate()  # the operator's SIGTERM arrives now
+            after = measure()
+        finally:
+            shunt["on"] = False
+        return ShuntResult(channel, 1.0, after - before, "lbf", True)
+
+    fake.conditioners.shunt_check = shunt_check  # type: ignore[method-assign]
+    outcome = runner.execute()
+    assert outcome.status == "aborted" and "SIGTERM" in outcome.cause
+    assert not shunt["on"]
+    assert workers and not workers[0].is_alive()
+    assert any(e.message.startswith("a call ended with the run") for e in outcome.events)
+    assert_safe(fake)
+
+
+def test_ctrl_c_during_an_operator_call_beside_the_loop_holds_only_once_it_is_answered() -> None:
+    """Two prompts at once would share the terminal: the hold's waits for the side-load one."""
+    fake = FakeStand(STAND)
+    plan = Plan("test", (set_device("side", side_load_n=1000 * LBF),))
+    runner = Runner(fake, STAND, plan, options(paced=True))
+    asked_during_the_call: list[int] = []
+    set_side_load = fake.operator.set_side_load
+
+    def operator_turns_the_rod(load_n: float) -> None:
+        runner.interrupt()  # Ctrl-C once, while the side-load instruction is open
+        time.sleep(0.05)
+        asked_during_the_call.append(len(fake.operator.asked))
+        set_side_load(load_n)
+
+    fake.operator.set_side_load = operator_turns_the_rod  # type: ignore[method-assign]
+    outcome = runner.execute()
+    assert asked_during_the_call == [0]
+    assert fake.operator.asked and "Ctrl-C" in fake.operator.asked[0], "the hold came after"
+    assert outcome.status == "aborted"
     assert_safe(fake)
