@@ -7,6 +7,7 @@ import h5py
 import pytest
 
 from rig.cli import main
+from rig.health.records import CSV_HEADER
 from rig.health.scenarios import Scenario
 from tests.health.conftest import SEED_MACHINE_FILE, write_csv, write_rig_log
 
@@ -199,6 +200,13 @@ def test_rig_log_stand_config_without_motor(
     expect_input_error(capsys, [str(log)], "/config/stand", "[motor]")
 
 
+def machine_csv(path: Path, rows: list[tuple[float, ...]]) -> list[str]:
+    """`health estimate` arguments for a CSV of `rows` under the monitor's header."""
+    lines = [",".join(repr(float(x)) for x in row) for row in rows]
+    path.write_text("\n".join([",".join(CSV_HEADER), *lines]) + "\n")
+    return [str(path), "--machine", str(SEED_MACHINE_FILE)]
+
+
 @pytest.mark.parametrize(
     ("value", "fragments"),
     [(0.0, ("never change", "moving")), (1e300, ("reaches 1e+300", "beyond any motor"))],
@@ -206,10 +214,8 @@ def test_rig_log_stand_config_without_motor(
 def test_a_record_the_estimators_cannot_learn_from_exits_2(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], value: float, fragments: tuple[str, ...]
 ) -> None:
-    csv = tmp_path / "flat.csv"
-    rows = "".join(f"{k / 1000},{value},{value},{value},{value}\n" for k in range(2000))
-    csv.write_text("t_s,current_A,speed_rad_s,voltage_V,load_torque_Nm\n" + rows)
-    expect_input_error(capsys, [str(csv), "--machine", str(SEED_MACHINE_FILE)], *fragments)
+    rows = [(k / 1000, value, value, value, value) for k in range(2000)]
+    expect_input_error(capsys, machine_csv(tmp_path / "flat.csv", rows), *fragments)
 
 
 @pytest.mark.parametrize(
@@ -222,10 +228,8 @@ def test_a_record_the_estimators_cannot_learn_from_exits_2(
 def test_a_record_sampled_outside_what_the_estimators_work_at_exits_2(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], step: float, fragments: tuple[str, ...]
 ) -> None:
-    csv = tmp_path / "rate.csv"
-    rows = "".join(f"{k * step!r},{k % 7},{k % 5},{k % 3},0\n" for k in range(2000))
-    csv.write_text("t_s,current_A,speed_rad_s,voltage_V,load_torque_Nm\n" + rows)
-    expect_input_error(capsys, [str(csv), "--machine", str(SEED_MACHINE_FILE)], *fragments)
+    rows = [(k * step, k % 7, k % 5, k % 3, 0) for k in range(2000)]
+    expect_input_error(capsys, machine_csv(tmp_path / "rate.csv", rows), *fragments)
 
 
 def test_an_empty_file_and_a_folder_are_named_as_such(
