@@ -36,7 +36,7 @@ from rig.planning import Prepared, RunRequest, prepare, refuse_if_unsafe
 from rig.record import ChannelSpec, ClockedGroup, Panel, RunInfo, RunRecorder, append_results
 from rig.runner import CONTROL_COLUMNS, Event, Runner, RunOptions, RunOutcome
 from rig.stand import AnalogChannelInfo
-from rig.viewer import viewer_executable
+from rig.viewer import viewer_problem
 
 _log = logging.getLogger(__name__)
 
@@ -100,10 +100,10 @@ def run(
     if not str(request.out_dir).strip():
         raise RigInputError("--out: expected a folder for the logs, got nothing")
     out_dir = Path(request.out_dir)
-    if request.view and viewer_executable() is None:
+    viewer_missing = viewer_problem() if request.view else None
+    if viewer_missing is not None:
         raise RigInputError(
-            "--view: the Rerun viewer is not installed here (no `rerun` executable);"
-            " run without --view, the .rrd file is written either way"
+            f"--view: {viewer_missing}; run without --view, the .rrd file is written either way"
         )
     created = _writable_folder(out_dir)
     wall_start = time.perf_counter()

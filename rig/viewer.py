@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.util
 import os
 import shutil
+import sys
 from pathlib import Path
 
 
@@ -21,3 +22,21 @@ def viewer_executable() -> str | None:
         if bundled.is_file() and os.access(bundled, os.X_OK):
             return str(bundled)
     return shutil.which("rerun")
+
+
+def viewer_problem() -> str | None:
+    """Why `--view` could not show a viewer window here, or None when it can.
+
+    On Linux and the BSDs a window needs an X11 or Wayland display; without
+    one the spawned viewer dies at once and the run would stream to nothing.
+    """
+    if viewer_executable() is None:
+        return "the Rerun viewer is not installed here (no `rerun` executable)"
+    needs_display_server = os.name == "posix" and sys.platform != "darwin"
+    has_display = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    if needs_display_server and not has_display:
+        return (
+            "there is no display to open the Rerun viewer on"
+            " (DISPLAY and WAYLAND_DISPLAY are unset)"
+        )
+    return None

@@ -16,7 +16,7 @@ from rig.cli.common import console, print_json
 from rig.errors import RigInputError
 from rig.review.output import output_path
 from rig.units import QuantityError, parse_quantity
-from rig.viewer import viewer_executable
+from rig.viewer import viewer_problem
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -225,10 +225,10 @@ def _replay(args: argparse.Namespace) -> int:
 
     if args.output is None and not args.view:
         raise RigInputError("review replay needs -o OUT.rrd or --view")
-    if args.view and viewer_executable() is None:
+    viewer_missing = viewer_problem() if args.view else None
+    if viewer_missing is not None:
         raise RigInputError(
-            "--view: the Rerun viewer is not installed here (no `rerun` executable);"
-            " use -o OUT.rrd and open the file where a viewer is"
+            f"--view: {viewer_missing}; use -o OUT.rrd and open the file where a viewer is"
         )
     out = None if args.output is None else output_path(args.output, ".rrd", args.log)
     replayed = replay_log(args.log, out, view=args.view)

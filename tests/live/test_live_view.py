@@ -16,7 +16,7 @@ from rig.cli import main
 from rig.live import LiveView, MinMaxDecimator, bucket_samples, spawn_local_viewer
 from rig.record import ChannelSpec, ClockedGroup, Panel
 from rig.record.synthetic import write_synthetic_run
-from rig.viewer import viewer_executable
+from rig.viewer import viewer_executable, viewer_problem
 
 SECONDS = 2.0
 FAST_HZ = 25_000.0
@@ -161,6 +161,34 @@ def test_the_viewer_the_wheel_ships_is_found_without_path(monkeypatch: pytest.Mo
     monkeypatch.setenv("PATH", "")
     found = viewer_executable()
     assert found is not None and Path(found).name == "rerun" and os.access(found, os.X_OK)
+
+
+@pytest.mark.parametrize(
+    ("display", "wayland", "installed", "problem"),
+    [
+        (":0", None, True, None),
+        (None, "wayland-0", True, None),
+        (None, None, True, "there is no display"),
+        (":0", None, False, "not installed"),
+    ],
+)
+def test_a_viewer_needs_an_executable_and_on_linux_a_display(
+    monkeypatch: pytest.MonkeyPatch,
+    display: str | None,
+    wayland: str | None,
+    installed: bool,
+    problem: str | None,
+) -> None:
+    monkeypatch.setattr("rig.viewer.sys.platform", "linux")
+    monkeypatch.setattr("rig.viewer.os.name", "posix")
+    monkeypatch.setattr("rig.viewer.viewer_executable", lambda: "/opt/rerun" if installed else None)
+    for name, value in (("DISPLAY", display), ("WAYLAND_DISPLAY", wayland)):
+        if value is None:
+            monkeypatch.delenv(name, raising=False)
+        else:
+            monkeypatch.setenv(name, value)
+    found = viewer_problem()
+    assert found is None if problem is None else problem in (found or "")
 
 
 def test_a_missing_viewer_is_an_error_not_a_spawn(monkeypatch: pytest.MonkeyPatch) -> None:

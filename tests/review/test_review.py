@@ -170,6 +170,23 @@ def test_bad_input_exits_2_with_a_clear_message(
     assert message in json.loads(out)["error"]
 
 
+@pytest.mark.skipif(
+    not sys.platform.startswith("linux"), reason="a Linux window needs X11 or Wayland"
+)
+def test_replay_to_a_viewer_without_a_display_is_refused(
+    runs_dir: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr("rig.viewer.viewer_executable", lambda: "/opt/rerun/bin/rerun")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    status, out = _run_cli(
+        ["review", "replay", str(runs_dir / "good.h5"), "--view", "--json"], capsys
+    )
+    assert status == 2
+    error = json.loads(out)["error"]
+    assert "there is no display" in error and "use -o OUT.rrd" in error
+
+
 def test_a_log_still_being_written_shows_as_incomplete(tmp_path: Path) -> None:
     """Review in another process while the writer still has the file open."""
     group = ClockedGroup("control", "control", 1000.0, [ChannelSpec("setpoint", "lbf")])

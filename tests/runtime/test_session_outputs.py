@@ -8,6 +8,7 @@ anything is built.
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import can
@@ -135,9 +136,24 @@ def test_an_output_folder_that_takes_no_files_is_refused(tmp_path: Path) -> None
 def test_view_without_a_viewer_is_refused_before_anything_is_made(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(rig.session, "viewer_executable", lambda: None)
+    monkeypatch.setattr("rig.viewer.viewer_executable", lambda: None)
     out = tmp_path / "runs"
     with pytest.raises(RigInputError, match="--view: the Rerun viewer is not installed"):
+        short_run(out, view=True)
+    assert not out.exists()
+
+
+@pytest.mark.skipif(
+    not sys.platform.startswith("linux"), reason="a Linux window needs X11 or Wayland"
+)
+def test_view_without_a_display_is_refused_before_anything_is_made(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr("rig.viewer.viewer_executable", lambda: "/opt/rerun/bin/rerun")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    out = tmp_path / "runs"
+    with pytest.raises(RigInputError, match=r"--view: there is no display .*\(DISPLAY and WAYLAND"):
         short_run(out, view=True)
     assert not out.exists()
 
