@@ -23,6 +23,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from rig.errors import RigInputError
+from rig.record import layout
 
 #: Samples per period used where extremes have no closed form.
 _DENSE_SAMPLES_PER_PERIOD = 400
@@ -662,7 +663,7 @@ def load_profile(
 
 def _load_hdf5_profile(path: Path, dataset: str, scale: float, units: str | None) -> Profile:
     try:
-        with h5py.File(path, "r") as handle:
+        with layout.open_for_reading(path) as handle:
             node = handle.get(dataset)
             if not isinstance(node, h5py.Dataset) or node.ndim != 1:
                 raise RigInputError(f"{path}: no one-dimensional dataset {dataset!r}")

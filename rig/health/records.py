@@ -188,7 +188,7 @@ def read_rig_log(path: str | Path) -> MotorRecord:
     """Read the health-monitor inputs of a rig log (read-only)."""
     path = Path(path)
     try:
-        log = h5py.File(path, "r")
+        log = layout.open_for_reading(path)
     except OSError as exc:
         raise RigInputError(f"{path}: cannot open as an HDF5 rig log ({exc})") from exc
     with log:

@@ -7,6 +7,7 @@ recorder and review both take their names from here so they cannot drift.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -63,6 +64,20 @@ def readable_format_version(path: object, value: object) -> int:
 #: flags, so a log whose writer was killed still opens in plain h5py and in
 #: HDF5 1.10 tools; the high bound keeps every object readable by 1.10.
 LIBVER_BOUNDS = ("earliest", "v110")
+
+
+def open_for_reading(path: str | Path) -> h5py.File:
+    """Open a log read-only: finished, still being written, or left by a killed writer.
+
+    `locking=False` lets review read a log its run is still writing.
+    SWMR-read mode lifts HDF5's check of every address against the end of
+    allocated space the superblock records: a writer killed in the middle
+    of a flush can leave its newest chunks indexed beyond that end, which a
+    plain open refuses to read ("addr overflow") though the chunks are on
+    disk (docs/decisions/0151).
+    """
+    return h5py.File(path, "r", locking=False, swmr=True)
+
 
 STATUS_RUNNING = "running"
 STATUS_PATH = "/status"

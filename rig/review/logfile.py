@@ -256,7 +256,7 @@ def open_log(path: str | Path) -> RunLog:
     if not h5py.is_hdf5(path):
         raise RigInputError(f"{path}: not an HDF5 file (expected a rig .h5 log)")
     try:
-        file = h5py.File(path, "r", locking=False)
+        file = layout.open_for_reading(path)
     except OSError as exc:
         raise RigInputError(
             f"{path}: HDF5 cannot open it ({exc}); the file is truncated or corrupt"

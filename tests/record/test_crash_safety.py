@@ -1,7 +1,10 @@
 """A writer killed with SIGKILL at any moment leaves a readable log of all but the last second.
 
-`kill_during` takes any command line that writes a log, so the same check
-can target `rig run` once it exists; here it targets the synthetic writer.
+`kill_during` takes any command line that writes a log: the synthetic
+writer, whose samples are known, and `rig run`. Any HDF5 reader opens the
+killed log; its samples are read as the program reads them, in SWMR-read
+mode, which also reads the chunks a kill during a flush indexed beyond the
+end of allocation the superblock records (docs/decisions/0151).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import h5py
 import numpy as np
 import pytest
 
+from rig.record.layout import open_for_reading
 from rig.record.synthetic import analog_block
 from rig.review import show_log
 
@@ -114,8 +118,9 @@ def test_a_killed_writer_leaves_a_readable_log(tmp_path: Path, kill_after_s: flo
     log = tmp_path / "killed.h5"
     killed = kill_during(synthetic_command(log), log, kill_after_s)
 
-    with h5py.File(log, "r") as f:
-        assert f["status"][()] == b"running"
+    with h5py.File(log, "r") as plain:
+        assert plain["status"][()] == b"running"
+    with open_for_reading(log) as f:
         raw = f["raw/thrust_rod"][()]
         values = f["channels/thrust_rod"][()]
         setpoint = f["control/setpoint"][()]
@@ -142,16 +147,11 @@ def test_a_killed_writer_leaves_a_readable_log(tmp_path: Path, kill_after_s: flo
 
 
 def test_a_killed_rig_run_leaves_a_readable_log(tmp_path: Path) -> None:
-    """The same check against the real runtime, once `rig run` is built."""
+    """The same check against the real runtime."""
     runs = tmp_path / "runs"
     command = [sys.executable, "-m", "rig", "run", "friction", "--realtime", "--yes"]
     command += ["--seed", "1", "--out", str(runs)]
-    try:
-        killed = kill_during(command, runs, 1.5, reports_progress=False)
-    except EndedEarlyError as ended:
-        if "not built yet" in str(ended):
-            pytest.skip("`rig run` is not built yet: the synthetic writer stands in for it")
-        raise
+    killed = kill_during(command, runs, 1.5, reports_progress=False)
     with h5py.File(killed.log, "r") as f:
         assert f.attrs["format"] == "rig-log"
         assert f["status"][()] == b"running"
