@@ -7,7 +7,9 @@ review benchmarks write logs synchronously with exactly the same layout.
 
 from __future__ import annotations
 
+import errno
 import json
+import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -18,6 +20,10 @@ import numpy as np
 from rig.record import layout
 from rig.record.spec import FINAL_STATUSES, ClockedGroup, RunInfo, default_panels, panels_to_json
 from rig.record.summary import SummaryAccumulator
+
+#: Added to a log's name while it is being created; a run killed then leaves
+#: `<run>.h5.partial`, which review does not take for a log.
+PARTIAL_SUFFIX = ".partial"
 
 
 class _GroupDatasets:
@@ -149,18 +155,29 @@ class LogWriter:
         if len(set(names)) != len(names):
             raise ValueError(f"clocked group names repeat: {names}")
         self.path = Path(path)
+        if self.path.exists():
+            raise FileExistsError(errno.EEXIST, "a log of that name exists", str(self.path))
+        # Built under a name of its own, named as the log only once its header
+        # is on disk: a writer killed while creating it leaves no broken log.
+        partial = self.path.with_name(self.path.name + PARTIAL_SUFFIX)
         # "w-": never over an existing file, so two runs cannot take one name
-        self._file = h5py.File(self.path, "w-", libver=layout.LIBVER_BOUNDS)
-        _write_metadata_only_at_flush(self._file)
-        self._write_header(info, groups)
-        self._groups = {group.name: _GroupDatasets(self._file, group) for group in groups}
-        self._events = _create_table(self._file, layout.EVENTS_PATH, layout.EVENT_DTYPE)
-        self._steps = _create_table(self._file, layout.STEPS_PATH, layout.STEP_DTYPE)
+        self._file = h5py.File(partial, "w-", libver=layout.LIBVER_BOUNDS)
+        try:
+            _write_metadata_only_at_flush(self._file)
+            self._write_header(info, groups)
+            self._groups = {group.name: _GroupDatasets(self._file, group) for group in groups}
+            self._events = _create_table(self._file, layout.EVENTS_PATH, layout.EVENT_DTYPE)
+            self._steps = _create_table(self._file, layout.STEPS_PATH, layout.STEP_DTYPE)
+            self._file.create_group(layout.CYCLES_GROUP)
+            self._file.flush()
+            _name_without_replacing(partial, self.path)
+        except BaseException:
+            self._file.close()
+            partial.unlink(missing_ok=True)
+            raise
         self._step_rows: dict[int, int] = {}
         self._tables: dict[str, h5py.Dataset] = {}
         self.bytes_since_reopen = 0
-        self._file.create_group(layout.CYCLES_GROUP)
-        self._file.flush()
 
     def _write_header(self, info: RunInfo, groups: Sequence[ClockedGroup]) -> None:
         """Root attributes, configuration text, view panels and the `running` status."""
@@ -301,6 +318,24 @@ def _store_results(file: h5py.File, results: Mapping[str, Any]) -> None:
             del file[path]
     _write_tree(file.create_group(layout.RESULTS_PATH), results)
     file.create_dataset(layout.RESULTS_JSON_PATH, data=text, dtype=h5py.string_dtype("utf-8"))
+
+
+def _name_without_replacing(source: Path, target: Path) -> None:
+    """Rename `source` to `target`, refusing (FileExistsError) when `target` exists.
+
+    A hard link is atomic and fails on an existing name; a file system without
+    hard links gets a check and a rename instead.
+    """
+    try:
+        os.link(source, target)
+    except FileExistsError:
+        raise
+    except OSError:
+        if target.exists():
+            raise FileExistsError(errno.EEXIST, "a log of that name exists", str(target)) from None
+        source.rename(target)
+        return
+    source.unlink()
 
 
 def _write_metadata_only_at_flush(file: h5py.File) -> None:

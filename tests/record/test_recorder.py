@@ -28,6 +28,7 @@ from rig.record.synthetic import (
     synthetic_info,
     write_synthetic_run,
 )
+from rig.record.writer import PARTIAL_SUFFIX
 
 
 @pytest.fixture(scope="module")
@@ -245,3 +246,70 @@ def test_reopening_the_file_mid_run_loses_nothing(tmp_path: Path) -> None:
         assert len(f["events"]) == 4 and len(f["cycles/c"]) == 4
         assert f["steps"][0]["outcome"] == b"passed"
         assert f["summary/channels/side_load/bins_1024"].shape == (9, 5)
+
+
+def test_a_log_takes_its_name_only_once_its_header_is_on_disk(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = tmp_path / "named.h5"
+    partial = tmp_path / ("named.h5" + PARTIAL_SUFFIX)
+    seen_while_creating: list[tuple[bool, bool]] = []
+    original = LogWriter._write_header
+
+    def watched(self: LogWriter, *args: object) -> None:
+        seen_while_creating.append((path.exists(), partial.exists()))
+        original(self, *args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(LogWriter, "_write_header", watched)
+    writer = LogWriter(path, synthetic_info("named"), stand_groups())
+    writer.close("completed")
+    assert seen_while_creating == [(False, True)]
+    assert path.exists() and not partial.exists()
+    with h5py.File(path, "r") as f:
+        assert f["status"][()] == b"completed"
+
+
+def test_a_log_that_fails_while_being_created_leaves_no_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def broken(self: LogWriter, *args: object) -> None:
+        raise OSError("disk full")
+
+    monkeypatch.setattr(LogWriter, "_write_header", broken)
+    with pytest.raises(OSError, match="disk full"):
+        LogWriter(tmp_path / "broken.h5", synthetic_info("b"), stand_groups())
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("hard_links", [True, False])
+def test_a_log_never_replaces_a_file_of_its_name(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, hard_links: bool
+) -> None:
+    if not hard_links:
+
+        def no_links(source: object, target: object) -> None:
+            raise PermissionError(1, "Operation not permitted")
+
+        monkeypatch.setattr("rig.record.writer.os.link", no_links)
+    fresh = tmp_path / "fresh.h5"
+    LogWriter(fresh, synthetic_info("fresh"), stand_groups()).close("completed")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fresh.h5"]
+
+    taken = tmp_path / "taken.h5"
+    taken.write_bytes(b"an earlier run")
+    with pytest.raises(FileExistsError):
+        LogWriter(taken, synthetic_info("taken"), stand_groups())
+    assert taken.read_bytes() == b"an earlier run"
+
+    raced = tmp_path / "raced.h5"
+    original = LogWriter._write_header
+
+    def another_run_takes_the_name(self: LogWriter, *args: object) -> None:
+        original(self, *args)  # type: ignore[arg-type]
+        raced.write_bytes(b"the other run")
+
+    monkeypatch.setattr(LogWriter, "_write_header", another_run_takes_the_name)
+    with pytest.raises(FileExistsError):
+        LogWriter(raced, synthetic_info("raced"), stand_groups())
+    assert raced.read_bytes() == b"the other run"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fresh.h5", "raced.h5", "taken.h5"]
