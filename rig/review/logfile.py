@@ -56,10 +56,14 @@ class SeriesInfo:
 
 @contextmanager
 def reading(path: str | Path) -> Iterator[None]:
-    """Turn HDF5 read errors inside the block into one clear input error."""
+    """Turn HDF5 read errors inside the block into one clear input error.
+
+    h5py raises OSError, KeyError or ValueError for what it cannot find or
+    read, and RuntimeError for metadata it cannot decode (a damaged header).
+    """
     try:
         yield
-    except (OSError, KeyError, ValueError) as exc:
+    except (OSError, KeyError, ValueError, RuntimeError) as exc:
         raise RigInputError(
             f"{path}: cannot read the log ({exc}); expected an intact rig log"
         ) from exc
@@ -262,13 +266,14 @@ def open_log(path: str | Path) -> RunLog:
             f"{path}: HDF5 cannot open it ({exc}); the file is truncated or corrupt"
         ) from exc
     try:
-        fmt = _plain(file.attrs.get("format", ""))
-        if fmt != layout.FORMAT_NAME:
-            raise RigInputError(f"{path}: not a rig log (format {fmt!r}, expected 'rig-log')")
-        layout.readable_format_version(path, file.attrs.get("format_version", 0))
-        if layout.STATUS_PATH not in file:
-            raise RigInputError(f"{path}: rig log without /status; the file is damaged")
-        return RunLog(path, file)
+        with reading(path):
+            fmt = _plain(file.attrs.get("format", ""))
+            if fmt != layout.FORMAT_NAME:
+                raise RigInputError(f"{path}: not a rig log (format {fmt!r}, expected 'rig-log')")
+            layout.readable_format_version(path, file.attrs.get("format_version", 0))
+            if layout.STATUS_PATH not in file:
+                raise RigInputError(f"{path}: rig log without /status; the file is damaged")
+            return RunLog(path, file)
     except BaseException:
         file.close()
         raise

@@ -6,6 +6,7 @@ import csv
 import hashlib
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -185,6 +186,33 @@ def test_replay_to_a_viewer_without_a_display_is_refused(
     assert status == 2
     error = json.loads(out)["error"]
     assert "there is no display" in error and "use -o OUT.rrd" in error
+
+
+@pytest.mark.parametrize("damaged", ["channels/thrust_rod", "events"])
+def test_a_log_with_a_damaged_object_header_is_refused_and_listed_as_unreadable(
+    runs_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture, damaged: str
+) -> None:
+    log = tmp_path / "damaged.h5"
+    shutil.copy(runs_dir / "good.h5", log)
+    with h5py.File(log, "r") as f:
+        header_address = h5py.h5o.get_info(f.id, damaged.encode()).addr
+    with open(log, "r+b") as stream:
+        stream.seek(header_address)
+        stream.write(bytes(64))
+    for argv_tail in (
+        ["show", str(log)],
+        ["plot", str(log), "-o", str(tmp_path / "x.png")],
+        ["replay", str(log), "-o", str(tmp_path / "x.rrd")],
+    ):
+        status, out = _run_cli(["review", *argv_tail, "--json"], capsys)
+        assert status == 2, argv_tail
+        assert "cannot read the log" in json.loads(out)["error"]
+    shutil.copy(runs_dir / "good.h5", tmp_path / "good.h5")
+    status, out = _run_cli(["review", "list", str(tmp_path), "--json"], capsys)
+    assert status == 0
+    statuses = {Path(run["path"]).name: run["status"] for run in json.loads(out)["runs"]}
+    assert statuses == {"damaged.h5": "unreadable", "good.h5": "completed"}
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["damaged.h5", "good.h5"]
 
 
 def test_a_log_still_being_written_shows_as_incomplete(tmp_path: Path) -> None:
