@@ -32,9 +32,7 @@ def export_csv(
     with open_log(path) as log, replacing(Path(out)) as temporary, reading(path):
         chosen = _choose(log, channels)
         base = max(chosen, key=lambda info: info.rate_hz)
-        start_s, end_s = run_window(
-            base.t0_s, base.t0_s + base.duration_s, t_from_s, t_to_s, log.path
-        )
+        start_s, end_s = run_window(base, t_from_s, t_to_s, log.path)
         first, last = base.index_at(start_s), base.index_at(end_s)
         header = ["t_s"] + [f"{info.path} [{info.units}]" for info in chosen]
         with open(temporary, "w", encoding="utf-8", newline="") as stream:

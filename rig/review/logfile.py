@@ -70,27 +70,32 @@ def reading(path: str | Path) -> Iterator[None]:
 
 
 def run_window(
-    first_s: float, last_s: float, t_from_s: float | None, t_to_s: float | None, log: Path
+    reference: SeriesInfo | None, t_from_s: float | None, t_to_s: float | None, log: Path
 ) -> tuple[float, float]:
-    """The `--from`/`--to` window within a log's samples `first_s`..`last_s`; refused if empty.
+    """The `--from`/`--to` window over the samples of `reference`; refused if it holds none.
 
-    A window reaching past either end is cut to the samples; one that holds
-    none of them is an input error, not an empty output.
+    `reference` is the fastest series shown. The window is half-open,
+    [from, to); one reaching past either end is cut to the samples, and one
+    that holds none of them is an input error, not an empty output.
     """
     if t_from_s is not None and t_to_s is not None and t_to_s <= t_from_s:
         raise RigInputError(
             f"empty time window: --to {t_to_s:g} s is not after --from {t_from_s:g} s"
         )
-    if last_s <= first_s:
+    if reference is None or reference.n_samples == 0:
         raise RigInputError(f"{log}: the log holds no samples to show")
+    first_s = reference.t0_s
+    covered_to_s = reference.t0_s + reference.duration_s
     start_s = first_s if t_from_s is None else max(t_from_s, first_s)
-    end_s = last_s if t_to_s is None else min(t_to_s, last_s)
-    if end_s <= start_s:
+    end_s = covered_to_s if t_to_s is None else min(t_to_s, covered_to_s)
+    if reference.index_at(end_s) <= reference.index_at(start_s):
         asked = f"--from {t_from_s if t_from_s is not None else first_s:g} s" + (
             f" --to {t_to_s:g} s" if t_to_s is not None else ""
         )
+        last_sample_s = reference.t0_s + (reference.n_samples - 1) / reference.rate_hz
         raise RigInputError(
-            f"{asked}: no samples in that window (the log runs {first_s:g} s to {last_s:g} s)"
+            f"{asked}: no samples in that window (the samples run from {first_s:.9g} s"
+            f" to {last_sample_s:.9g} s)"
         )
     return start_s, end_s
 
@@ -140,6 +145,13 @@ class RunLog:
     def duration_s(self) -> float:
         """The longest time covered by any series."""
         return max((info.duration_s for info in self.series.values()), default=0.0)
+
+    @property
+    def fastest_series(self) -> SeriesInfo | None:
+        """The series of the fastest clock (the longest of those), or None in a log without any."""
+        return max(
+            self.series.values(), key=lambda info: (info.rate_hz, info.n_samples), default=None
+        )
 
     def _find_series(self) -> dict[str, SeriesInfo]:
         """Every sample-clocked 1-D series under /channels, /control and /health."""

@@ -38,7 +38,7 @@ def plot_log(
             f"-o {out}: a plot is written as one of {', '.join('.' + f for f in sorted(formats))}"
         )
     with open_log(path) as log, replacing(out) as temporary, reading(path):
-        start_s, end_s = run_window(0.0, log.duration_s, t_from_s, t_to_s, log.path)
+        start_s, end_s = run_window(log.fastest_series, t_from_s, t_to_s, log.path)
         panels = _panels(log, channels)
         if not panels:
             raise RigInputError(f"{log.path} has no series to plot")

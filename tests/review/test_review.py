@@ -116,6 +116,15 @@ def test_export_writes_units_in_the_header(runs_dir: Path, tmp_path: Path) -> No
         assert float(rows[1][2]) == pytest.approx(f["control/setpoint"][1000])
 
 
+def test_a_window_from_the_last_sample_exports_that_sample(runs_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / "last.csv"
+    exported = export_csv(runs_dir / "good.h5", out, ["thrust_rod"], 3.9998, None)
+    assert exported["rows"] == 1
+    with open(out, newline="") as stream:
+        rows = list(csv.reader(stream))
+    assert float(rows[1][0]) == pytest.approx(3.9998)
+
+
 @pytest.mark.parametrize(
     ("argv_tail", "message"),
     [
@@ -134,6 +143,11 @@ def test_export_writes_units_in_the_header(runs_dir: Path, tmp_path: Path) -> No
             "no samples in that window",
         ),
         (["plot", "{good}", "--from", "nan", "-o", "{tmp}/x.png"], "0 s or more"),
+        (
+            ["export", "{good}", "--format", "csv", "--from", "3.99985", "-o", "{tmp}/x.csv"],
+            "no samples in that window (the samples run from 0 s to 3.9998 s)",
+        ),
+        (["plot", "{good}", "--from", "3.99985", "-o", "{tmp}/x.png"], "no samples in that"),
         (["plot", "{good}", "-o", "{tmp}/x.csv"], "a plot is written as one of"),
         (["export", "{good}", "--format", "csv", "-o", "{tmp}"], "is a folder"),
         (["export", "{good}", "--format", "csv", "-o", ""], "expected a file name"),
