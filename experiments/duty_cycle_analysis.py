@@ -38,7 +38,8 @@ def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[st
             "tracking_max_in": float(np.max(np.abs(error_in))) if error_in.size else math.nan,
         }
         names = {str(row["name"]) for row in data.steps}
-        if "sine 1 Hz" in names:
+        sine = data.find_step("sine 1 Hz")
+        if sine is not None and data.completed(sine):
             results |= _phase_lag(data, lead_in)
             target = params["phase_target"]
             results["phase_target_deg"] = target
@@ -47,7 +48,8 @@ def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[st
             results["step_ise_in2_s"] = _step_ise(data, lead_in)
         results |= _motor_energy(data)
         results |= _health(data)
-    verdicts = []
+        ended_early = data.ended_early("unload")
+    verdicts = [f"incomplete: {ended_early}"] if ended_early else []
     if results.get("phase_lag_ok") is False:
         verdicts.append(f"phase lag {results['phase_lag_deg']:.1f} deg at 1 Hz above target")
     if results.get("health_fault"):

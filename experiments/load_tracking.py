@@ -88,12 +88,15 @@ def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[st
     """Peak error, amplitude ratio and phase lag over the sine's whole cycles after the first."""
     frequency = params["frequency"]
     with LogData(log_path) as data:
-        t0, t1 = data.span(data.step("sine"))
+        sine = data.find_step("sine")
+        if sine is None:
+            return {"verdict": _verdict(completed=False, worst=math.nan, limit=math.nan)}
+        t0, t1 = data.span(sine)
         period = 1.0 / frequency
         window = (t0 + period, t0 + period * math.floor((t1 - t0) / period))
         t, command = data.series("force_command", *window)
         _, feedback = data.series("force_feedback", *window)
-        completed = data.completed(data.step("sine"))
+        completed = data.completed(sine)
     command_fit = sine_fit(t, command, frequency)
     feedback_fit = sine_fit(t, feedback, frequency)
     peak_error = (float(np.max(feedback)) - float(np.max(command))) / float(np.max(command))

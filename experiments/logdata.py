@@ -94,10 +94,30 @@ class LogData:
 
     def step(self, name: str) -> dict[str, Any]:
         """The last step row with this name."""
-        rows = [row for row in self.steps if row["name"] == name]
-        if not rows:
+        row = self.find_step(name)
+        if row is None:
             raise KeyError(f"{self.path}: no step {name!r} in the log")
-        return rows[-1]
+        return row
+
+    def find_step(self, name: str) -> dict[str, Any] | None:
+        """The last step row with this name, or None when the run never reached it."""
+        rows = [row for row in self.steps if row["name"] == name]
+        return rows[-1] if rows else None
+
+    def ended_early(self, last_step: str) -> str | None:
+        """How the run fell short of its plan, or None when every step finished.
+
+        `last_step` is the plan's last step: a run that finished every step
+        it began but never began that one also ended early.
+        """
+        if not self.steps:
+            return "the run ended before its first step"
+        for row in self.steps:
+            if not self.completed(row):
+                return f"the {row['name']} step did not finish"
+        if self.find_step(last_step) is None:
+            return f"the {last_step} step did not run"
+        return None
 
     def steps_starting(self, prefix: str) -> list[dict[str, Any]]:
         """Step rows whose name starts with `prefix`, in order."""

@@ -29,6 +29,8 @@ from rig.params import ParameterSet
 
 #: Loss ratio below which the loop is noise: sensor noise alone encloses some area.
 HYSTERESIS_MIN_LOSS = 0.01
+#: The verdict of a run that ended before its load cycles did; the loops are its whole cycles.
+INCOMPLETE = "incomplete: the load cycles did not finish"
 
 
 def disc_force_n(deflection_m: np.ndarray, arm: StiffArm) -> np.ndarray:
@@ -61,9 +63,14 @@ def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[st
     arm = stand.stiff_arm
     frame_in_per_lbf = 1 / (stand.load_train.frame_stiffness_n_per_m * IN_M / LBF_N)
     with LogData(log_path) as data:
-        t0, t1 = data.span(data.step("load cycles"))
+        cycles_row = data.find_step("load cycles")
+        if cycles_row is None:
+            return {"verdict": INCOMPLETE, "hysteresis_loop_area_in_lbf": []}
+        completed = data.completed(cycles_row)
+        t0, t1 = data.span(cycles_row)
         _, force = data.series("thrust_rod", t0, t1)
         _, position = data.series("axial_position", t0, t1)
+        period_samples = max(2, round(data.rate_hz("thrust_rod") / params["frequency"]))
         settle_force = data.step_series("thrust_rod", "settle")[1]
         settle_position = data.step_series("axial_position", "settle")[1]
     preload_force = float(np.mean(settle_force[-50:])) if settle_force.size else float(force[0])
@@ -71,7 +78,6 @@ def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[st
         float(np.mean(settle_position[-50:])) if settle_position.size else float(position[0])
     )
     deflection = (position - preload_position) - (force - preload_force) * frame_in_per_lbf
-    period_samples = max(2, round(force.size / params["cycles"]))
     loops = [
         _loop_area(
             deflection[start : start + period_samples], force[start : start + period_samples]
@@ -108,10 +114,14 @@ def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[st
         else math.nan,
         "loading_above_law": bool(np.mean(error[rising]) > 0) if rising.any() else None,
         "unloading_below_law": bool(np.mean(error[~rising]) < 0) if (~rising).any() else None,
-        "verdict": "hysteresis shown"
-        if loss_ratio > HYSTERESIS_MIN_LOSS
-        else "no hysteresis measured",
+        "verdict": _verdict(completed, loss_ratio),
     }
+
+
+def _verdict(completed: bool, loss_ratio: float) -> str:
+    if not completed:
+        return INCOMPLETE
+    return "hysteresis shown" if loss_ratio > HYSTERESIS_MIN_LOSS else "no hysteresis measured"
 
 
 def _law_curve(deflection_in: np.ndarray, preload_lbf: float, arm: StiffArm) -> np.ndarray:

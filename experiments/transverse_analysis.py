@@ -31,7 +31,13 @@ def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[st
     """Results of a transverse run from its log."""
     radius_in = stand.torque_arm.radius_m / IN_M
     with LogData(log_path) as data:
-        stroking = data.step("stroking")
+        stroking = data.find_step("stroking")
+        if stroking is None:
+            return {
+                "verdict": _verdict(completed=False, wear_shown=False),
+                "cycles_completed": 0,
+                "cycles_planned": params["cycles"],
+            }
         t0, t1 = data.span(stroking)
         travel_s = params["stroke"] / params["speed"]
         period_s = 2 * (travel_s + max(params["dwell"], 1e-3))

@@ -16,7 +16,15 @@ from typing import Any
 import numpy as np
 import pytest
 
-from experiments import duty_cycle, friction, passive_damping, stiff_arm, transient, transverse
+from experiments import (
+    duty_cycle,
+    friction,
+    load_tracking,
+    passive_damping,
+    stiff_arm,
+    transient,
+    transverse,
+)
 from experiments.common import IN_M, nut_to_screw_rad
 from rig.params import ParameterSet
 from rig.sequence import Plan, StepKind
@@ -291,13 +299,22 @@ class DiskStack:
         return 2 * mu / (1 - mu**2) * (self.energy_in_lbf(top) - self.energy_in_lbf(bottom))
 
 
-def stiff_arm_log(tmp_path: Path, friction: float) -> tuple[Path, DiskStack, ParameterSet]:
-    """A stiff-arm run of the default plan on a stack with friction factor `friction`."""
+def stiff_arm_log(
+    tmp_path: Path, friction: float, tripped_after_cycles: float | None = None
+) -> tuple[Path, DiskStack, ParameterSet]:
+    """A stiff-arm run of the default plan on a stack with friction factor `friction`.
+
+    With `tripped_after_cycles` the run trips that many load cycles in.
+    """
     experiment = stiff_arm.EXPERIMENT
     params = parameters(experiment)
     stand_config = stand()
     plan = experiment.plan(params, stand_config)
     spans = lay_out(plan)
+    if tripped_after_cycles is not None:
+        spans = until(lay_out(plan, {"load cycles": "tripped"}), "load cycles")
+        ended_s = spans[-1].t_start_s + tripped_after_cycles / params["frequency"]
+        spans[-1] = replace(spans[-1], t_end_s=ended_s)
     stack = DiskStack(friction)
     rod_lbf = hydraulic_command(plan, spans, LBF_PER_N)
     frame_in_per_lbf = 1 / (stand_config.load_train.frame_stiffness_n_per_m * IN_M * LBF_PER_N)
@@ -322,6 +339,7 @@ def stiff_arm_log(tmp_path: Path, friction: float) -> tuple[Path, DiskStack, Par
         spans,
         signals,
         noise={"thrust_rod": 40.0, "axial_position": 0.005},
+        status="completed" if tripped_after_cycles is None else "tripped",
     )
     return log, stack, params
 
@@ -368,6 +386,22 @@ def test_stiff_arm_stiffness_hysteresis_and_law(tmp_path: Path) -> None:
     assert results["loading_above_law"] is True
     assert results["unloading_below_law"] is True
     assert results["verdict"] == "hysteresis shown"
+
+
+def test_stiff_arm_tripped_mid_cycles_keeps_its_whole_loops_and_says_incomplete(
+    tmp_path: Path,
+) -> None:
+    arm = stand().stiff_arm
+    friction = arm.surface_friction * (arm.in_parallel - 1) + arm.edge_friction
+    log, stack, params = stiff_arm_log(tmp_path, friction, tripped_after_cycles=2.5)
+
+    results = stiff_arm.EXPERIMENT.analyze(log, params, stand())
+
+    loops = results["hysteresis_loop_area_in_lbf"]
+    assert len(loops) == 2
+    preload_lbf, peak_lbf = params["preload"] * LBF_PER_N, params["peak_force"] * LBF_PER_N
+    assert loops[1] == pytest.approx(stack.steady_loop_area_in_lbf(preload_lbf, peak_lbf), rel=0.02)
+    assert results["verdict"] == "incomplete: the load cycles did not finish"
 
 
 def first_loop_area_in_lbf(stack: DiskStack, preload_lbf: float, peak_lbf: float) -> float:
@@ -1162,3 +1196,31 @@ def test_transient_campaign_that_falls_short_of_its_loads_is_under_loaded(tmp_pa
     assert shock["commanded_peak_lbf"] == pytest.approx(100_000.0, rel=1e-3)
     assert results["verdict"].startswith("under-loaded: L1 reached 8")
     assert results["verdict"].endswith("shock reached 80% of its 100.0 kip")
+
+
+# --- runs that ended before their main step ------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("experiment", "verdict"),
+    [
+        (load_tracking.EXPERIMENT, "incomplete: the sine did not finish"),
+        (transverse.EXPERIMENT, "incomplete: the stroking step did not finish"),
+        (stiff_arm.EXPERIMENT, "incomplete: the load cycles did not finish"),
+        (duty_cycle.EXPERIMENT, "incomplete: the load step did not finish"),
+    ],
+    ids=["load_tracking", "transverse", "stiff_arm", "duty_cycle"],
+)
+def test_a_run_tripped_in_its_first_step_is_analysed_as_incomplete(
+    tmp_path: Path, experiment: Any, verdict: str
+) -> None:
+    params = parameters(experiment)
+    plan = experiment.plan(params, stand())
+    first = plan.steps[0].name
+    spans = until(lay_out(plan, {first: "tripped"}), first)
+    log = write_log(tmp_path / "tripped.h5", experiment, params, plan, spans, {}, status="tripped")
+
+    results = experiment.analyze(log, params, stand())
+
+    assert results["verdict"] == verdict
+    assert "phase_lag_ok" not in results
