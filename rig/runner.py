@@ -1088,7 +1088,10 @@ class Runner:
         self._pending_trips = []
         if not trips:
             return
-        worst = max(trips, key=lambda trip: ACTION_RANK[trip.action])
+        # Among trips of one rank the sensor's own finding names the cause: a
+        # channel read at the end of its input range also crosses every limit
+        # set on it, and that reading is the rail, not a measured load.
+        worst = max(trips, key=lambda trip: (ACTION_RANK[trip.action], trip.kind == "sensor"))
         for trip in trips:
             severity = "warning" if trip.action == "indicate" else "trip"
             self._event(severity, trip.kind, trip.source, trip.message)

@@ -93,6 +93,14 @@ def test_trip_fault_ends_safe_logged_and_exit_1(
         assert any(row["severity"].decode() == "trip" for row in events)
 
 
+def test_an_open_sensor_is_named_the_cause_not_the_overload_it_reads(tmp_path: Path) -> None:
+    """The open bridge drives thrust_rod to its rail, past the rod-force limit, in one tick."""
+    result = campaign_with(f"sensor-open@{FAULT_TIME_S}:thrust_rod", tmp_path)
+    assert result.status == "tripped"
+    assert result.extra["cause"].startswith("thrust_rod reads at the end of its input range")
+    assert any(e.kind == "limit" and e.message.startswith("rod_force") for e in result.events)
+
+
 def test_no_fault_completes(tmp_path: Path) -> None:
     request = RunRequest("transient", overrides=CAMPAIGN, out_dir=str(tmp_path), seed=3, yes=True)
     result = run(request)
