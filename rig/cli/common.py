@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import sys
 from collections.abc import Callable
 from typing import Any
@@ -12,6 +11,7 @@ from typing import Any
 from rich.console import Console
 
 from rig.errors import NotBuiltError
+from rig.json_text import to_json
 
 #: Progress, tables and messages go to stderr so `--json` keeps stdout clean.
 console = Console(stderr=True, highlight=False)
@@ -35,18 +35,9 @@ def lazy(module: str, function: str) -> Callable[[argparse.Namespace], int]:
 
 
 def print_json(payload: dict[str, Any]) -> None:
-    """Print one JSON object on stdout and nothing else."""
-    sys.stdout.write(json.dumps(payload, indent=2, default=_jsonable) + "\n")
+    """Print one strict JSON object on stdout and nothing else (a NaN is null)."""
+    sys.stdout.write(to_json(payload, indent=2) + "\n")
     sys.stdout.flush()
-
-
-def _jsonable(value: Any) -> Any:
-    """Fallback conversion for numpy scalars and arrays in JSON output."""
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    if hasattr(value, "item"):
-        return value.item()
-    raise TypeError(f"cannot put {type(value).__name__} in JSON")
 
 
 def report_input_error(exc: Exception, *, as_json: bool) -> None:

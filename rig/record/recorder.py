@@ -85,12 +85,7 @@ class _ByteBoundedFifo:
     def put(self, item: _Item, nbytes: int, urgent: bool = False) -> float:
         """Queue an item, waiting only while over the hard limit; return the seconds waited."""
         with self._condition:
-            waited_s = 0.0
-            if self.queued_bytes > self._stall_limit_bytes:
-                start = time.monotonic()
-                while self.queued_bytes > self._stall_limit_bytes:
-                    self._condition.wait()
-                waited_s = time.monotonic() - start
+            waited_s = self._wait_for_room()
             self._items.append((item, nbytes))
             self.queued_bytes += nbytes
             self.peak_bytes = max(self.peak_bytes, self.queued_bytes)
@@ -98,6 +93,19 @@ class _ByteBoundedFifo:
             if urgent or self.queued_bytes >= self._wake_bytes:
                 self._condition.notify_all()
             return waited_s
+
+    def wait_for_room(self) -> float:
+        """Wait while the queue is over the hard limit; return the seconds waited."""
+        with self._condition:
+            return self._wait_for_room()
+
+    def _wait_for_room(self) -> float:
+        if self.queued_bytes <= self._stall_limit_bytes:
+            return 0.0
+        start = time.monotonic()
+        while self.queued_bytes > self._stall_limit_bytes:
+            self._condition.wait()
+        return time.monotonic() - start
 
     def take(self, max_bytes: int, timeout_s: float) -> list[tuple[_Item, int]]:
         """Up to `max_bytes` of items (at least one if any).
@@ -275,7 +283,11 @@ class RunRecorder:
         """Drain the FIFO, write `/status` last and close the file; raise if the writer failed."""
         if self._closed:
             return
-        self._put(_Call("close", (status,)), 0)
+        self._raise_if_failed()
+        # Room first, so the notes a wait brings are queued before the close: after
+        # the close the file is shut and nothing more can be written to it.
+        self._note_backlog(self._fifo.wait_for_room())
+        self._fifo.put(_Call("close", (status,)), 0, urgent=True)
         self._closing = True
         self._thread.join()
         self._closed = True
@@ -288,7 +300,10 @@ class RunRecorder:
         self._raise_if_failed()
         if self._closing:
             raise RecorderError(f"recorder of {self.path} is closed")
-        waited_s = self._fifo.put(item, nbytes, urgent=_is_urgent(item))
+        self._note_backlog(self._fifo.put(item, nbytes, urgent=_is_urgent(item)))
+
+    def _note_backlog(self, waited_s: float) -> None:
+        """Count a wait for the writer, and note when a backlog or a stall begins or ends."""
         queued = self._fifo.queued_bytes
         self.stats.queued_bytes = queued
         self.stats.peak_queued_bytes = self._fifo.peak_bytes

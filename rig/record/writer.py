@@ -8,7 +8,6 @@ review benchmarks write logs synchronously with exactly the same layout.
 from __future__ import annotations
 
 import errno
-import json
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -17,6 +16,7 @@ from typing import Any
 import h5py
 import numpy as np
 
+from rig.json_text import to_json
 from rig.record import layout
 from rig.record.spec import FINAL_STATUSES, ClockedGroup, RunInfo, default_panels, panels_to_json
 from rig.record.summary import SummaryAccumulator
@@ -312,7 +312,7 @@ def _store_results(file: h5py.File, results: Mapping[str, Any]) -> None:
     The JSON copy is made first: results it cannot hold are refused before
     the earlier ones are removed.
     """
-    text = json.dumps(results, default=_jsonable)
+    text = to_json(results)
     for path in (layout.RESULTS_PATH, layout.RESULTS_JSON_PATH):
         if path in file:
             del file[path]
@@ -377,7 +377,7 @@ def _write_tree(group: h5py.Group, mapping: Mapping[str, Any]) -> None:
             elif array.dtype.kind == "U" and _all_text(value):
                 group.create_dataset(name, data=array.astype(object), dtype=h5py.string_dtype())
             else:
-                group.attrs[name] = json.dumps(value, default=_jsonable)
+                group.attrs[name] = to_json(value)
 
 
 def _all_text(value: Any) -> bool:
@@ -385,10 +385,3 @@ def _all_text(value: Any) -> bool:
     if isinstance(value, np.ndarray):
         return True
     return isinstance(value, list | tuple) and all(isinstance(item, str) for item in value)
-
-
-def _jsonable(value: Any) -> Any:
-    """JSON fallback for numpy scalars and arrays inside results."""
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    raise TypeError(f"cannot store {type(value).__name__} in results")

@@ -127,6 +127,39 @@ def test_a_slow_writer_is_reported_and_drops_nothing(
         assert {"recorder-backlog", "recorder-stall"} <= kinds
 
 
+def test_a_close_that_waits_for_the_writer_logs_the_catch_up_before_closing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The close waits for room like any hand-off; what that wait brings is logged first."""
+    original = LogWriter.append_block
+
+    def slow_append(self: LogWriter, group: str, values: np.ndarray, raw: object = None) -> None:
+        time.sleep(0.1)
+        original(self, group, values, raw)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(LogWriter, "append_block", slow_append)
+    group = ClockedGroup("fast", "channels", 10_000.0, [ChannelSpec("x", "V")])
+    path = tmp_path / "closing.h5"
+    stall_limit_bytes = 8_000
+    recorder = RunRecorder(
+        path,
+        synthetic_info("closing"),
+        [group],
+        backlog_limit_bytes=4_000,
+        stall_limit_bytes=stall_limit_bytes,
+    )
+    appended = 0
+    while recorder.stats.queued_bytes <= stall_limit_bytes:
+        recorder.append("fast", np.arange(appended, appended + 100, dtype=np.float32))
+        appended += 100
+    recorder.close("completed")
+    with h5py.File(path, "r") as f:
+        np.testing.assert_array_equal(f["channels/x"][()], np.arange(appended))
+        kinds = [kind.decode() for kind in f["events"]["kind"]]
+        assert kinds == ["recorder-backlog", "recorder-stall", "recorder-caught-up"]
+        assert f["status"][()] == b"completed"
+
+
 def test_an_exception_inside_with_closes_the_log_as_aborted(tmp_path: Path) -> None:
     path = tmp_path / "aborted.h5"
     with pytest.raises(RuntimeError), RunRecorder(path, synthetic_info("a"), stand_groups()):
