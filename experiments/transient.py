@@ -173,6 +173,7 @@ def _hold_motor(duration_s: float, params: ParameterSet) -> MotorCommand:
         Hold(0.0, duration_s),
         parameter="holding_torque",
         torque_limit_nm=params["holding_torque"],
+        torque_limit_parameter="holding_torque",
         relative=False,
     )
 

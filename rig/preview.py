@@ -429,6 +429,25 @@ def _check_force_flow(
 def _check_motor(step: Step, command: MotorCommand, stand: StandConfig, add: Any) -> float | None:
     parameter = command.parameter or step.name
     lead = stand.screw.lead_m
+    if command.torque_limit_nm is not None:
+        peak_nm = stand.motor.torque_constant_nm_per_a * stand.motor.peak_current_a
+        limit_parameter = command.torque_limit_parameter or parameter
+        if not command.torque_limit_nm > 0:
+            add(
+                Violation(
+                    limit_parameter,
+                    f"a torque limit of {command.torque_limit_nm:.4g} N*m leaves the motor no"
+                    " torque to hold the nut with; expected above 0 N*m",
+                )
+            )
+        elif command.torque_limit_nm > peak_nm * (1 + RATING_TOLERANCE):
+            add(
+                Violation(
+                    limit_parameter,
+                    f"a torque limit of {command.torque_limit_nm:.4g} N*m exceeds the motor's"
+                    f" peak {peak_nm:.4g} N*m",
+                )
+            )
     if command.mode == "torque":
         torque_limit = stand.motor.torque_constant_nm_per_a * stand.motor.peak_current_a
         needed = peak(command.waveform) / stand.gear.ratio

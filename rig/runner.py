@@ -749,7 +749,8 @@ class Runner:
         motor.origin_rad = angle_now if command.relative else self._armed_angle_rad
         self.io.drive.set_torque_limit(command.torque_limit_nm)
         peak_nm = self.stand.motor.torque_constant_nm_per_a * self.stand.motor.peak_current_a
-        self._torque_limit_nm = min(command.torque_limit_nm or peak_nm, peak_nm)
+        limit_nm = peak_nm if command.torque_limit_nm is None else command.torque_limit_nm
+        self._torque_limit_nm = min(limit_nm, peak_nm)
         motor.command = command
         motor.started_s = self.time_s
         self._motor_error.reset()

@@ -66,6 +66,8 @@ class MotorCommand:
     parameter: str | None = None
     torque_limit_nm: float | None = None
     relative: bool = True
+    #: The parameter that sets `torque_limit_nm`, named when preview refuses it.
+    torque_limit_parameter: str | None = None
 
 
 @dataclass(frozen=True)

@@ -46,8 +46,11 @@ def drive_parameter_array(drive: DriveParameters) -> np.ndarray:
 
 def drive_command_array(dp: np.ndarray, command: DriveCommand) -> None:
     """Write `command` into the firmware's command slots (and its loop gains, if it carries any)."""
+    if not command.torque_limit_nm >= 0:  # 0 is a drive's legal "no torque"
+        raise ValueError(
+            f"drive command torque_limit_nm must not be negative, got {command.torque_limit_nm!r}"
+        )
     for value, name in (
-        (command.torque_limit_nm, "torque_limit_nm"),
         (command.quick_stop_deceleration_rad_s2, "quick_stop_deceleration_rad_s2"),
         (command.profile_velocity_rad_s, "profile_velocity_rad_s"),
         (command.profile_acceleration_rad_s2, "profile_acceleration_rad_s2"),

@@ -86,6 +86,19 @@ def test_the_unloaded_screw_turns_only_past_its_breakaway_torque(
     assert (plant.truth()["screw_angle_rad"] > 0.1) is turns
 
 
+def test_a_drive_limited_to_no_torque_gives_none(params: PlantParameters) -> None:
+    """0 N*m is a legal drive torque limit (CiA 402 0x6072): the motor then gives no torque."""
+    plant = _free_screw(params)
+    plant.command_drive(
+        DriveCommand(DriveMode.TORQUE, 2 * _holding_torque(params), torque_limit_nm=0.0)
+    )
+    plant.advance(0.2)
+    assert plant.truth()["motor_torque_nm"] == 0.0
+    assert abs(plant.truth()["screw_angle_rad"]) < 1e-9
+    with pytest.raises(ValueError, match="torque_limit_nm must not be negative"):
+        plant.command_drive(DriveCommand(DriveMode.TORQUE, 1.0, torque_limit_nm=-1.0))
+
+
 def test_the_screw_backdrives_when_the_axial_load_beats_its_holding_torque(
     params: PlantParameters,
 ) -> None:
