@@ -777,7 +777,8 @@ class Runner:
             )
         if not self._ask(prompt):
             raise _StopRunError("aborted", f"{step.name}: the operator declined", False, "abort")
-        self._event("info", "gate", "operator", f"{step.name}: confirmed")
+        answered_by = "--yes (nobody was asked)" if self.options.yes else "the operator"
+        self._event("info", "gate", "operator", f"{step.name}: confirmed by {answered_by}")
 
     def _set_device(self, step: Step) -> str:
         settings = dict(step.settings)

@@ -25,6 +25,7 @@ from drivers.drive402 import Cia402Driver, OperatingMode
 from drivers.errors import DeviceError, DriveFaultError
 from drivers.errors import DeviceSilentError as DriverSilentError
 from drivers.sensors import AnalogScaling, ChannelScale, bridge_scale, linear_scale
+from rig import terminal
 from rig.config import (
     AnalogChannel,
     BridgeCalibration,
@@ -310,9 +311,10 @@ class TerminalOperator:
     """Asks the person at the stand, on the terminal; EOF or anything but yes is a no."""
 
     def confirm(self, prompt: str) -> bool:
-        sys.stderr.write(f"\n{prompt} [y/N] ")
-        sys.stderr.flush()
-        answer = sys.stdin.readline()
+        with terminal.prompting():
+            sys.stderr.write(f"\n{prompt} [y/N] ")
+            sys.stderr.flush()
+            answer = sys.stdin.readline()
         return answer.strip().lower() in ("y", "yes")
 
 

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import threading
 
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+from rig import terminal
 from rig.cli.common import console, print_json
 from rig.cli.preview_cmd import request_from
 from rig.demo import run_demo
@@ -33,16 +35,28 @@ def _run_with_progress(request: RunRequest, quiet: bool) -> RunResult:
     progress = Progress(*columns, console=console, transient=True, disable=quiet)
     task = progress.add_task(request.experiment, total=1.0)
 
-    def update(t_s: float, total_s: float, step: str) -> None:
-        if not progress.live.is_started:
-            progress.start()  # only once the run moves: a refused run prints its one line alone
-        progress.update(task, completed=t_s, total=max(total_s, t_s), description=step)
+    # The loop thread updates the bar, a prompt's thread stops it: one at a time.
+    turn = threading.Lock()
 
+    def step_aside() -> None:
+        with turn:
+            if progress.live.is_started:
+                progress.stop()
+
+    def update(t_s: float, total_s: float, step: str) -> None:
+        with turn:
+            if terminal.prompt_open():
+                return  # the bar comes back once the operator has answered
+            if not progress.live.is_started:
+                progress.start()  # only once the run moves: a refused run prints its line alone
+            progress.update(task, completed=t_s, total=max(total_s, t_s), description=step)
+
+    unregister = terminal.on_prompt(step_aside)
     try:
         return run_request(request, progress=update)
     finally:
-        if progress.live.is_started:
-            progress.stop()
+        unregister()
+        step_aside()
 
 
 def _print_result(result: RunResult) -> None:

@@ -286,6 +286,20 @@ def test_gate_declined_without_yes() -> None:
     assert_safe(fake)
 
 
+@pytest.mark.parametrize(
+    ("yes", "answered_by"), [(True, "--yes (nobody was asked)"), (False, "the operator")]
+)
+def test_a_confirmed_gate_logs_who_answered_it(yes: bool, answered_by: str) -> None:
+    fake = FakeStand(STAND)
+    fake.operator.answers = [True]
+    plan = Plan("test", (gate("really?", "Apply the design shock?", destructive=True),))
+    outcome = Runner(fake, STAND, plan, options(yes=yes)).execute()
+    assert outcome.status == "completed"
+    gates = [event.message for event in outcome.events if event.kind == "gate"]
+    assert gates == [f"really?: confirmed by {answered_by}"]
+    assert fake.operator.asked == ([] if yes else ["Apply the design shock?"])
+
+
 def test_destructive_gate_refused_on_hardware_unless_allowed() -> None:
     fake = FakeStand(STAND)
     plan = Plan("test", (gate("really?", "Shock?", destructive=True),))
