@@ -169,22 +169,26 @@ def run(
         live: LiveView | None = None
         try:
             live = _live_view(rrd_path, run_id, groups, panels, request.view)
+            # What the runner said while the acquisition was set up came before the log.
+            for event in runner.events:
+                recorder.event(*astuple(event))
             runner.sinks.extend([recorder, live])
             runner.cycle_sink = recorder
-            for fault in prepared.faults:
-                recorder.event(
-                    fault.time_s,
+            before_the_run = [
+                Event(0.0, "warning", "preview", warning.step or "plan", warning.message)
+                for warning in prepared.check.warnings
+            ] + [
+                Event(
+                    0.0,
                     "info",
                     "fault-scheduled",
                     "sim",
-                    f"fault {fault.text()} scheduled",
+                    f"fault {fault.text()} scheduled for {fault.time_s:g} s",
                 )
-            plan_warnings = [
-                Event(0.0, "warning", "preview", warning.step or "plan", warning.message)
-                for warning in prepared.check.warnings
+                for fault in prepared.faults
             ]
-            for warning in plan_warnings:
-                recorder.event(*astuple(warning))
+            for event in before_the_run:
+                recorder.event(*astuple(event))
             with _signals_to(runner), _quiet_interpreter(options.paced):
                 outcome = runner.execute()
         except BaseException:
@@ -204,7 +208,7 @@ def run(
                 )
                 outcome.events.append(unfired)
                 recorder.event(*astuple(unfired))
-        outcome.events[:0] = plan_warnings
+        outcome.events[:0] = before_the_run
         recording_error = _close_outputs(recorder, live, outcome.status, outcome.events)
     finally:
         io.close()

@@ -24,7 +24,8 @@ def show_log(path: str | Path) -> dict[str, Any]:
         series_stats: dict[str, dict[str, Any]] = {kind: {} for kind in layout.SERIES_GROUPS}
         for info in log.series.values():
             series_stats[info.kind][info.name] = _series_summary(log, info, steps, end_s)
-        events = log.events()
+        # In time order; events of one time keep the order they were logged in.
+        events = sorted(log.events(), key=lambda event: event["t_s"])
         return {
             "run_id": log.run_id,
             "experiment": log.experiment,

@@ -24,6 +24,7 @@ from rig.live.view import LiveView
 from rig.planning import RunRequest
 from rig.record import RunRecorder
 from rig.record.writer import LogWriter
+from rig.review import show_log
 from rig.session import RunResult, run
 
 #: A 2.4 s load-tracking plan.
@@ -40,6 +41,23 @@ def short_run(out_dir: Path, **request: object) -> RunResult:
     return run(
         RunRequest("load_tracking", overrides=SHORT, out_dir=str(out_dir), yes=True, **request)
     )  # type: ignore[arg-type]
+
+
+def test_the_log_holds_every_event_of_the_run_and_review_lists_them_in_time_order(
+    tmp_path: Path,
+) -> None:
+    """The pacer's scan-rate note comes before the log exists; a fault is scheduled at 0 s."""
+    result = short_run(tmp_path, faults=("estop@100",))
+    kinds = [event.kind for event in result.events]
+    assert "acquisition" in kinds and "fault-scheduled" in kinds and "fault-not-fired" in kinds
+    (scheduled,) = [event for event in result.events if event.kind == "fault-scheduled"]
+    assert scheduled.t_s == 0.0 and "scheduled for 100 s" in scheduled.message
+    with h5py.File(result.log, "r") as log:
+        logged = [row["kind"].decode() for row in log["events"][()]]
+    assert sorted(logged) == sorted(kinds)
+    shown = show_log(result.log)["events"]
+    times = [event["t_s"] for event in shown]
+    assert times == sorted(times) and max(times) <= result.sim_time_s
 
 
 def test_a_live_view_that_fails_leaves_the_run_and_its_log_whole(
