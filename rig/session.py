@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import gc
+import json
 import logging
 import math
 import os
@@ -27,7 +28,7 @@ from typing import Any
 
 from rig import __version__
 from rig.backends import build_stand
-from rig.config import StandConfig
+from rig.config import DriveChannel, StandConfig
 from rig.errors import RigInputError
 from rig.health import MachineParameters, MeasurementNoise
 from rig.health.tick import TickMonitor
@@ -349,7 +350,13 @@ def _groups(
         kind="channels",
         rate_hz=runner.drive_rate_hz,
         channels=[
-            ChannelSpec(name, channel.units, sensor="motor drive", source=f"drive:{channel.object}")
+            ChannelSpec(
+                name,
+                channel.units,
+                sensor="motor drive",
+                calibration=_drive_calibration_json(channel, stand),
+                source=f"drive:{channel.object}",
+            )
             for name, channel in stand.drive_channels.items()
         ],
     )
@@ -370,6 +377,18 @@ def _groups(
             )
         )
     return groups
+
+
+def _drive_calibration_json(channel: DriveChannel, stand: StandConfig) -> str:
+    """What turns the drive's integer object into the channel's units, as the log stores it.
+
+    An encoder channel names the encoder's counts per screw revolution, which
+    the scaling takes from the stand's `[encoder]`.
+    """
+    calibration = channel.calibration.model_dump(by_alias=True)
+    if calibration["kind"] == "encoder":
+        calibration["counts_per_screw_rev"] = stand.encoder.counts_per_screw_rev
+    return json.dumps(calibration)
 
 
 #: Measurement noise the on-line monitor assumes for the drive's current and speed.

@@ -8,6 +8,7 @@ anything is built.
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -54,7 +55,11 @@ def test_the_log_holds_every_event_of_the_run_and_review_lists_them_in_time_orde
     assert scheduled.t_s == 0.0 and "scheduled for 100 s" in scheduled.message
     with h5py.File(result.log, "r") as log:
         logged = [row["kind"].decode() for row in log["events"][()]]
+        angle = json.loads(log["channels/screw_angle"].attrs["calibration"])
+        torque = json.loads(log["channels/motor_torque"].attrs["calibration"])
     assert sorted(logged) == sorted(kinds)
+    assert angle == {"kind": "encoder", "counts_per_screw_rev": 2500 * 4 * 2.0}
+    assert torque == {"kind": "per_mille", "rated": pytest.approx(330.0)}
     shown = show_log(result.log)["events"]
     times = [event["t_s"] for event in shown]
     assert times == sorted(times) and max(times) <= result.sim_time_s
