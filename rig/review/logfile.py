@@ -23,6 +23,9 @@ from rig.record.spec import Panel, panels_from_json
 
 #: How review shows a log whose writer never wrote a final status.
 INCOMPLETE = "incomplete"
+#: Fraction of a sample interval within which a time counts as that sample's: run times
+#: are float64, and hours into a fast clock t0 + i / rate misses i by far more than 1e-9.
+SAMPLE_TOLERANCE = 1e-6
 #: Summary levels up to this many rows (8 MB) are held in memory while a log is open.
 SUMMARY_IN_MEMORY_ROWS = 1 << 18
 
@@ -47,7 +50,8 @@ class SeriesInfo:
 
     def index_at(self, t_s: float) -> int:
         """Index of the first sample at or after `t_s`, clamped to the stored samples."""
-        return int(np.clip(np.ceil((t_s - self.t0_s) * self.rate_hz - 1e-9), 0, self.n_samples))
+        position = (t_s - self.t0_s) * self.rate_hz - SAMPLE_TOLERANCE
+        return int(np.clip(np.ceil(position), 0, self.n_samples))
 
     def times_s(self, start: int, stop: int) -> np.ndarray:
         """Sample times of indices start..stop."""

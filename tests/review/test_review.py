@@ -9,6 +9,7 @@ import os
 import shutil
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import h5py
@@ -16,7 +17,7 @@ import numpy as np
 import pytest
 
 from rig.cli import main
-from rig.record import ChannelSpec, ClockedGroup, RunRecorder
+from rig.record import ChannelSpec, ClockedGroup, LogWriter, RunRecorder
 from rig.record.synthetic import synthetic_info, write_synthetic_run
 from rig.review import export_csv, open_log, range_stats
 
@@ -114,6 +115,34 @@ def test_export_writes_units_in_the_header(runs_dir: Path, tmp_path: Path) -> No
     with h5py.File(runs_dir / "good.h5", "r") as f:
         assert float(rows[1][1]) == f["channels/thrust_rod"][5000]
         assert float(rows[1][2]) == pytest.approx(f["control/setpoint"][1000])
+
+
+def test_export_reads_back_as_the_stored_values_exactly(tmp_path: Path) -> None:
+    """float32 and float64 series round-trip through the CSV text; times stay distinct."""
+    rate_hz = 25_000.0
+    group = ClockedGroup(
+        "fast",
+        "control",
+        rate_hz,
+        [ChannelSpec("single", "lbf"), ChannelSpec("double", "lbf", dtype="float64")],
+    )
+    log = tmp_path / "exact.h5"
+    n = 1000
+    values = np.random.default_rng(7).normal(size=(n, 2)) * 1e4 / 3
+    start = 10 * 3600 * int(rate_hz)  # ten hours in: the time column must still resolve 40 us
+    writer = LogWriter(log, synthetic_info("exact"), [replace(group, t0_s=start / rate_hz)])
+    writer.append_block("fast", values)
+    writer.close("completed")
+    out = tmp_path / "exact.csv"
+    export_csv(log, out, ["single", "double"])
+    with open(out, newline="") as stream:
+        rows = list(csv.reader(stream))[1:]
+    stored_single = values[:, 0].astype(np.float32)
+    assert [np.float32(row[1]) for row in rows] == stored_single.tolist()
+    assert [float(row[2]) for row in rows] == values[:, 1].tolist()
+    times = [float(row[0]) for row in rows]
+    assert len(set(times)) == n
+    assert times[1] - times[0] == pytest.approx(1 / rate_hz, abs=1e-9)
 
 
 def test_a_window_from_the_last_sample_exports_that_sample(runs_dir: Path, tmp_path: Path) -> None:
