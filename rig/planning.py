@@ -82,7 +82,7 @@ def prepare(request: RunRequest) -> Prepared:
 def refuse_if_unsafe(prepared: Prepared, request: RunRequest) -> None:
     """Refuse what preview refuses, and gates nobody could answer."""
     if prepared.check.violations:
-        raise RigInputError(_violation_text(prepared.check.violations))
+        raise RigInputError(refusal_text(prepared.check.violations))
     has_gates = any(step.kind is StepKind.GATE for step in prepared.plan.steps)
     if has_gates and not request.yes and not sys.stdin.isatty():
         raise RigInputError(
@@ -90,7 +90,8 @@ def refuse_if_unsafe(prepared: Prepared, request: RunRequest) -> None:
         )
 
 
-def _violation_text(violations: Sequence[Violation]) -> str:
+def refusal_text(violations: Sequence[Violation]) -> str:
+    """The one-line refusal of a plan: its first violation, and how many more there are."""
     first = violations[0]
     where = f" (step {first.step})" if first.step else ""
     more = f"; and {len(violations) - 1} more (see rig preview)" if len(violations) > 1 else ""

@@ -9,7 +9,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from rig.cli.common import console, print_json
-from rig.planning import RunRequest, prepare
+from rig.planning import RunRequest, prepare, refusal_text
 
 DEFAULT_STAND = "configs/stand.toml"
 
@@ -72,6 +72,8 @@ def _preview(args: argparse.Namespace) -> int:
             {"parameter": w.parameter, "message": w.message, "step": w.step} for w in check.warnings
         ],
     }
+    if not check.ok:
+        payload["error"] = refusal_text(check.violations)  # the key every refusal carries
     if args.json:
         print_json(payload)
     else:

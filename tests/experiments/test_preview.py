@@ -81,6 +81,7 @@ def test_out_of_rating_is_refused_naming_the_parameter(
     status, report = preview(capsys, experiment, "--set", override)
     assert status == 2
     assert report["ok"] is False
+    assert report["error"].startswith("parameter ")
     named = [v for v in report["violations"] if v["parameter"] == parameter]
     assert named, report["violations"]
     assert any(words in v["message"] for v in named)
