@@ -52,11 +52,13 @@ PARAMETERS = (
 )
 
 
-def _step(name: str, kind: StepKind, waveform: Any, params: ParameterSet) -> Step:
+def _step(
+    name: str, kind: StepKind, waveform: Any, params: ParameterSet, parameter: str = "mean_force"
+) -> Step:
     return Step(
         name,
         kind,
-        hydraulic=HydraulicCommand("force", waveform, "mean_force"),
+        hydraulic=HydraulicCommand("force", waveform, parameter),
         motor=MotorCommand("position", Hold(0.0, waveform.duration_s), relative=False),
         cylinder=params["cylinder"],
     )
@@ -69,7 +71,7 @@ def build_plan(params: ParameterSet, stand: StandConfig) -> Plan:
     steps = (
         _step("ramp", StepKind.RAMP, Ramp.at_rate(0.0, mean, rate), params),
         _step("hold", StepKind.HOLD, Hold(mean, params["hold_time"]), params),
-        _step("sine", StepKind.CYCLE, sine, params),
+        _step("sine", StepKind.CYCLE, sine, params, parameter="amplitude"),
         _step("unload", StepKind.RAMP, Ramp.at_rate(mean, 0.0, rate), params),
     )
     return Plan(

@@ -302,6 +302,19 @@ def _check_hydraulic(
                     f" {_psi(relief)} relief",
                 )
             )
+        else:
+            # The rod side never drains below the return line's back-pressure.
+            back_pressure = stand.hydraulics.pump.return_pressure_pa
+            net_push = push_limit - cylinder.annulus_area_m2 * back_pressure
+            if high > net_push * (1 + RATING_TOLERANCE):
+                warn(
+                    Violation(
+                        parameter,
+                        f"{_lbf(high)} is more than the {_lbf(net_push)} the {cylinder_name}"
+                        f" cylinder pushes at the {_psi(relief)} relief against"
+                        f" {_psi(back_pressure)} of return back-pressure: the peak will flatten",
+                    )
+                )
         if -low > pull_limit * (1 + RATING_TOLERANCE):
             add(
                 Violation(

@@ -87,6 +87,18 @@ def test_out_of_rating_is_refused_naming_the_parameter(
     assert any(words in v["message"] for v in named)
 
 
+def test_a_peak_above_what_the_cylinder_pushes_against_back_pressure_is_warned_about(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """4.25 in bore, 2 in rod: 2500 psi x 14.186 in^2 - 50 psi x 11.044 in^2 = 34.91 kip."""
+    status, report = preview(capsys, "load_tracking", "--set", "amplitude=4.95 kip")
+    assert status == 0 and report["ok"] is True
+    flatten = [w for w in report["warnings"] if "the peak will flatten" in w["message"]]
+    assert [w["parameter"] for w in flatten] == ["amplitude"]
+    status, report = preview(capsys, "load_tracking", "--set", "amplitude=4.85 kip")
+    assert not [w for w in report["warnings"] if "the peak will flatten" in w["message"]]
+
+
 def test_run_refuses_what_preview_refuses_before_anything_is_written(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
