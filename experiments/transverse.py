@@ -79,7 +79,7 @@ def build_plan(params: ParameterSet, stand: StandConfig) -> Plan:
         "stroking",
         CYLINDER,
         HydraulicCommand("force", Hold(axial, duration), "axial_load"),
-        MotorCommand("position", motion, "speed"),
+        MotorCommand("position", motion, "speed", travel_parameter="stroke"),
         cycles_channel="transverse_deflection",
         cycle_period_s=period,
     )

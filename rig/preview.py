@@ -489,10 +489,11 @@ def _check_motor(step: Step, command: MotorCommand, stand: StandConfig, add: Any
         travel = stand.screw.travel_m
         low, high = command.waveform.extremes()
         nut_span = (high - low) * lead / (2 * math.pi)
+        travel_parameter = command.travel_parameter or parameter
         if nut_span > travel * (1 + RATING_TOLERANCE):
             add(
                 Violation(
-                    parameter,
+                    travel_parameter,
                     f"moves the nut {convert(nut_span, 'm', 'in'):.3g} in, beyond the screw's"
                     f" {convert(travel, 'm', 'in'):g} in travel",
                 )
@@ -503,7 +504,7 @@ def _check_motor(step: Step, command: MotorCommand, stand: StandConfig, add: Any
             if reach > stroke / 2 * (1 + RATING_TOLERANCE):
                 add(
                     Violation(
-                        parameter,
+                        travel_parameter,
                         f"moves the nut {_inches(reach)} from where it starts, more than half"
                         f" the {step.cylinder} cylinder's {_inches(stroke)} stroke that rides"
                         " with it",

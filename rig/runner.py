@@ -22,7 +22,7 @@ import queue
 import threading
 import traceback
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import partial
 from typing import Any, Protocol, TypeVar, cast
 
@@ -362,6 +362,7 @@ class Runner:
             "the motor has stalled at its torque limit (jammed screw, binding nut?)",
         )
         self._torque_limit_nm = stand.motor.torque_constant_nm_per_a * stand.motor.peak_current_a
+        self._motor_may_yield = False
         self._next_poll_s = 0.0
         self._saturated_reported: set[int] = set()
         self._pending_trips: list[Trip] = []
@@ -751,6 +752,9 @@ class Runner:
         peak_nm = self.stand.motor.torque_constant_nm_per_a * self.stand.motor.peak_current_a
         limit_nm = peak_nm if command.torque_limit_nm is None else command.torque_limit_nm
         self._torque_limit_nm = min(limit_nm, peak_nm)
+        # A plan that limits the torque below the peak lets the load back-drive the screw;
+        # the motor's trips then say so rather than blame a jam.
+        self._motor_may_yield = limit_nm < peak_nm
         motor.command = command
         motor.started_s = self.time_s
         self._motor_error.reset()
@@ -1265,6 +1269,13 @@ class Runner:
             if trip is None:
                 fraction = abs(self._drive.motor_torque_nm) / self._torque_limit_nm
                 trip = self._stall.update(fraction, t_s)
+            if trip is not None and self._motor_may_yield:
+                measured = trip.message.split(": ", 1)[0]
+                trip = replace(
+                    trip,
+                    message=f"{measured}: the load is back-driving the screw past the"
+                    f" {self._torque_limit_nm:.4g} N*m the plan limits the motor to",
+                )
             if trip is not None:
                 self._pending_trips.append(trip)
 

@@ -68,6 +68,8 @@ class MotorCommand:
     relative: bool = True
     #: The parameter that sets `torque_limit_nm`, named when preview refuses it.
     torque_limit_parameter: str | None = None
+    #: The parameter that sets how far a position waveform moves the nut, when not `parameter`.
+    travel_parameter: str | None = None
 
 
 @dataclass(frozen=True)

@@ -360,11 +360,16 @@ def _groups(
             for name, channel in stand.drive_channels.items()
         ],
     )
+    # A control row is computed from its tick's newest scan, taken one control period less
+    # one scan period after the tick's first: stamped so, its feedback lines up with the
+    # channel it was read from.
+    control_t0_s = 1.0 / control_rate_hz - 1.0 / scan_rate_hz
     control = ClockedGroup(
         "control",
         kind="control",
         rate_hz=control_rate_hz,
         channels=[ChannelSpec(name, units, dtype="float64") for name, units in CONTROL_COLUMNS],
+        t0_s=control_t0_s,
     )
     groups = [analog, drive, control]
     if monitor is not None:
@@ -374,6 +379,7 @@ def _groups(
                 kind="health",
                 rate_hz=control_rate_hz,
                 channels=[ChannelSpec(name, units) for name, units in monitor.units()],
+                t0_s=control_t0_s,
             )
         )
     return groups

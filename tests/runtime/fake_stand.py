@@ -42,6 +42,8 @@ class FakeDrive:
     own_stop_at_s: float | None = None
     emergencies: list[str] = field(default_factory=list)
     speed_at_disable_rad_s: float | None = None
+    #: The torque the motor reports, N*m screw side.
+    torque_nm: float = 0.0
     clock: list[float] = field(default_factory=lambda: [0.0])
 
     def start(self) -> None:
@@ -73,7 +75,7 @@ class FakeDrive:
             0x2310 if fault else 0,
             self.angle_rad / (2 * math.pi),
             self.speed_rad_s / (2 * math.pi),
-            0.0,
+            self.torque_nm,
             0.0,
             0.0,
             self.speed_rad_s,

@@ -651,6 +651,29 @@ def test_a_drive_that_stops_by_itself_trips_and_is_watched_to_rest_before_it_is_
     assert_safe(fake)
 
 
+@pytest.mark.parametrize(
+    ("torque_limit_nm", "diagnosis"),
+    [
+        (None, "the motor has stalled at its torque limit (jammed screw, binding nut?)"),
+        (330.0, "the load is back-driving the screw past the 330 N*m the plan limits the motor to"),
+    ],
+)
+def test_a_motor_held_at_its_torque_limit_trips_with_the_cause_the_plan_implies(
+    torque_limit_nm: float | None, diagnosis: str
+) -> None:
+    """At the peak the screw is jammed; at a limit the plan set, the load is back-driving it."""
+    fake = FakeStand(STAND)
+    peak_nm = STAND.motor.torque_constant_nm_per_a * STAND.motor.peak_current_a
+    fake.drive.torque_nm = peak_nm if torque_limit_nm is None else torque_limit_nm
+    command = MotorCommand("velocity", Hold(0.0, 3.0), torque_limit_nm=torque_limit_nm)
+    outcome = Runner(
+        fake, STAND, Plan("test", (Step("hold", StepKind.HOLD, motor=command),)), options()
+    ).execute()
+    assert outcome.status == "tripped"
+    assert outcome.cause.startswith("motor torque") and outcome.cause.endswith(diagnosis)
+    assert_safe(fake)
+
+
 def test_the_loop_pulses_the_watchdog_relay_four_times_per_drop_out_time() -> None:
     fake = FakeStand(STAND)
     changes: list[float] = []
