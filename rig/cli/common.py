@@ -13,8 +13,11 @@ from rich.console import Console
 from rig.errors import NotBuiltError
 from rig.json_text import to_json
 
-#: Progress, tables and messages go to stderr so `--json` keeps stdout clean.
+#: Progress, prompts and messages go to stderr, so stdout carries only a command's result.
 console = Console(stderr=True, highlight=False)
+#: A command's result without `--json` (tables, verdicts, what was written): stdout, so
+#: it can be redirected to a file or piped to grep as any command's output is.
+output = Console(highlight=False)
 
 
 def lazy(module: str, function: str) -> Callable[[argparse.Namespace], int]:

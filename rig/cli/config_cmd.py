@@ -8,7 +8,7 @@ from typing import Any
 from rich.table import Table
 
 from rig import registry
-from rig.cli.common import console, print_json
+from rig.cli.common import output, print_json
 from rig.config import load_stand
 from rig.stand_summary import summary
 
@@ -40,7 +40,7 @@ def _list(args: argparse.Namespace) -> int:
     table.add_column("summary")
     for row in rows:
         table.add_row(row["name"], row["summary"])
-    console.print(table)
+    output.print(table)
     return 0
 
 
@@ -55,7 +55,7 @@ def _check(args: argparse.Namespace) -> int:
 
 
 def _print_report(report: dict[str, Any]) -> None:
-    console.print(f"[bold green]ok[/]: {report['config']} describes stand {report['stand']!r}")
+    output.print(f"[bold green]ok[/]: {report['config']} describes stand {report['stand']!r}")
     channels = Table(title="Channels")
     for column in ("name", "source", "measures", "sensor", "range", "scaling", "conditioner"):
         channels.add_column(column)
@@ -72,13 +72,13 @@ def _print_report(report: dict[str, Any]) -> None:
             row["scaling"],
             row["conditioner"] or "",
         )
-    console.print(channels)
+    output.print(channels)
     devices = Table(title="Devices")
     for column in ("name", "kind", "address", "hardware", "sim"):
         devices.add_column(column)
     for row in report["devices"]:
         devices.add_row(*(str(row[key]) for key in ("name", "kind", "address", "hardware", "sim")))
-    console.print(devices)
+    output.print(devices)
     _print_limits(report["limits"])
     requirement = Table(title="DAQ against the specification's requirement")
     for column in ("item", "required", "configured", "met", "note"):
@@ -86,7 +86,7 @@ def _print_report(report: dict[str, Any]) -> None:
     for row in report["requirement"]:
         met = "[green]yes[/]" if row["met"] else "[yellow]short[/]"
         requirement.add_row(row["item"], row["required"], row["configured"], met, row["note"])
-    console.print(requirement)
+    output.print(requirement)
 
 
 def _print_limits(limits: dict[str, Any]) -> None:
@@ -121,4 +121,4 @@ def _print_limits(limits: dict[str, Any]) -> None:
             f"detector {detector['name']} on {detector['channel']}",
             f"{bounds} {detector['units']} -> {detector['action']}",
         )
-    console.print(table)
+    output.print(table)

@@ -8,7 +8,7 @@ from typing import Any
 from rich.markup import escape
 from rich.table import Table
 
-from rig.cli.common import console, print_json
+from rig.cli.common import output, print_json
 from rig.planning import RunRequest, prepare, refusal_text
 
 DEFAULT_STAND = "configs/stand.toml"
@@ -98,14 +98,14 @@ def _print_preview(payload: dict[str, Any]) -> None:
             row["peak"],
             flow,
         )
-    console.print(table)
+    output.print(table)
     for warning in payload["warnings"]:
-        console.print(f"[bold yellow]warning[/] {escape(_finding(warning))}")
+        output.print(f"[bold yellow]warning[/] {escape(_finding(warning))}")
     if payload["ok"]:
-        console.print("[bold green]ok[/]: every step is within the stand's ratings")
+        output.print("[bold green]ok[/]: every step is within the stand's ratings")
         return
     for violation in payload["violations"]:
-        console.print(f"[bold red]refused[/] {escape(_finding(violation))}")
+        output.print(f"[bold red]refused[/] {escape(_finding(violation))}")
 
 
 def _finding(finding: dict[str, Any]) -> str:

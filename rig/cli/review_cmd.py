@@ -12,8 +12,9 @@ from typing import Any
 
 from rich.table import Table
 
-from rig.cli.common import console, print_json
+from rig.cli.common import output, print_json
 from rig.errors import RigInputError
+from rig.json_text import to_json
 from rig.review.output import output_path
 from rig.units import QuantityError, parse_quantity
 from rig.viewer import viewer_problem
@@ -109,7 +110,7 @@ def _list(args: argparse.Namespace) -> int:
             _status_markup(run["status"]),
             "" if run["trips"] is None else str(run["trips"]),
         )
-    console.print(table)
+    output.print(table)
     return 0
 
 
@@ -131,7 +132,7 @@ def _show(args: argparse.Namespace) -> int:
 
 def _print_show(shown: dict[str, Any]) -> None:
     meta = shown["metadata"]
-    console.print(
+    output.print(
         f"[bold]{shown['run_id']}[/bold]  {shown['experiment']}  backend {meta.get('backend')}"
         f"  seed {meta.get('seed')}  started {meta.get('started_utc')}"
         f"  duration {shown['duration_s']:.2f} s  status {_status_markup(shown['status'])}"
@@ -149,7 +150,7 @@ def _print_show(shown: dict[str, Any]) -> None:
             end,
             step["outcome"],
         )
-    console.print(steps)
+    output.print(steps)
     events = Table(title="events")
     for column in ("t [s]", "severity", "kind", "source", "message"):
         events.add_column(column)
@@ -161,7 +162,7 @@ def _print_show(shown: dict[str, Any]) -> None:
             event["source"],
             event["message"],
         )
-    console.print(events)
+    output.print(events)
     for kind in ("channels", "control", "health"):
         if not shown[kind]:
             continue
@@ -176,10 +177,11 @@ def _print_show(shown: dict[str, Any]) -> None:
                 str(stats["samples"]),
                 *(_number(stats[key]) for key in ("min", "max", "mean", "rms")),
             )
-        console.print(table)
+        output.print(table)
     _print_per_step(shown)
     if shown["results"]:
-        console.print("results:", shown["results"])
+        output.print("results:")
+        output.print(to_json(shown["results"], indent=2), markup=False)
 
 
 def _print_per_step(shown: dict[str, Any]) -> None:
@@ -196,7 +198,7 @@ def _print_per_step(shown: dict[str, Any]) -> None:
                 str(in_step["samples"]),
                 *(_number(in_step[key]) for key in ("min", "max", "mean", "rms")),
             )
-        console.print(table)
+        output.print(table)
 
 
 def _number(value: float | None) -> str:
@@ -216,7 +218,7 @@ def _plot(args: argparse.Namespace) -> int:
     if args.json:
         print_json(drawn)
     else:
-        console.print(f"wrote {drawn['path']}")
+        output.print(f"wrote {drawn['path']}")
     return 0
 
 
@@ -235,7 +237,7 @@ def _replay(args: argparse.Namespace) -> int:
     if args.json:
         print_json(replayed)
     elif out is not None:
-        console.print(f"wrote {out}")
+        output.print(f"wrote {out}")
     return 0
 
 
@@ -252,5 +254,5 @@ def _export(args: argparse.Namespace) -> int:
     if args.json:
         print_json(exported)
     else:
-        console.print(f"wrote {exported['rows']} rows to {exported['path']}")
+        output.print(f"wrote {exported['rows']} rows to {exported['path']}")
     return 0

@@ -8,7 +8,7 @@ import threading
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from rig import terminal
-from rig.cli.common import console, print_json
+from rig.cli.common import console, output, print_json
 from rig.cli.preview_cmd import request_from
 from rig.demo import run_demo
 from rig.planning import RunRequest
@@ -61,22 +61,20 @@ def _run_with_progress(request: RunRequest, quiet: bool) -> RunResult:
 
 def _print_result(result: RunResult) -> None:
     colour = "green" if result.status == "completed" else "red"
-    console.print(
+    output.print(
         f"[bold {colour}]{result.status}[/]: {result.experiment} ran {result.sim_time_s:.2f} s"
         f" simulated in {result.wall_time_s:.1f} s"
     )
     for event in result.events:
         if event.severity in ("trip", "error", "warning"):
-            console.print(
-                f"  {event.t_s:9.3f} s  {event.severity:7}  {event.kind}: {event.message}"
-            )
-    console.print(f"  log: {result.log}")
-    console.print(f"  live view: {result.rrd}")
+            output.print(f"  {event.t_s:9.3f} s  {event.severity:7}  {event.kind}: {event.message}")
+    output.print(f"  log: {result.log}")
+    output.print(f"  live view: {result.rrd}")
     if result.analysis_error:
-        console.print(f"[red]analysis failed[/]: {result.analysis_error}")
+        output.print(f"[red]analysis failed[/]: {result.analysis_error}")
     verdict = result.results.get("verdict")
     if verdict is not None:
-        console.print(f"  verdict: {verdict}")
+        output.print(f"  verdict: {verdict}")
 
 
 def demo(args: argparse.Namespace) -> int:

@@ -285,12 +285,19 @@ def test_a_log_still_being_written_shows_as_incomplete(tmp_path: Path) -> None:
         recorder.close("completed")
 
 
-def test_the_human_readable_tables_print(runs_dir: Path, capsys: pytest.CaptureFixture) -> None:
+def test_the_human_readable_tables_are_the_commands_output(
+    runs_dir: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """On stdout, so `rig review show LOG > report.txt` and `| grep` work."""
     assert main(["review", "show", str(runs_dir / "trip.h5")]) == 0
+    shown = capsys.readouterr()
+    assert shown.err == ""
+    assert "step 1 step_1 (passed)" in shown.out and "tripped" in shown.out
+    results = shown.out[shown.out.index("results:") + len("results:") :]
+    assert json.loads(results)["fit"] == {"coulomb": 4.0}
     assert main(["review", "list", str(runs_dir)]) == 0
-    captured = capsys.readouterr()
-    assert captured.out == ""
-    assert "step 1 step_1 (passed)" in captured.err and "tripped" in captured.err
+    listed = capsys.readouterr()
+    assert listed.err == "" and "tripped" in listed.out
 
 
 def test_nan_samples_are_counted_and_left_out_of_the_statistics(tmp_path: Path) -> None:
