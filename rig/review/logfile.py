@@ -19,7 +19,7 @@ import numpy as np
 
 from rig.errors import RigInputError
 from rig.record import layout
-from rig.record.spec import Panel, panels_from_json
+from rig.record.spec import FINAL_STATUSES, Panel, panels_from_json
 
 #: How review shows a log whose writer never wrote a final status.
 INCOMPLETE = "incomplete"
@@ -165,9 +165,14 @@ class RunLog:
             if not isinstance(group, h5py.Group):
                 continue
             for name, dataset in group.items():
-                if not isinstance(dataset, h5py.Dataset) or "rate_hz" not in dataset.attrs:
-                    continue
+                if not isinstance(dataset, h5py.Dataset) or dataset.dtype.names is not None:
+                    continue  # a health table of (t_s, value) rows is not sample-clocked
                 path = f"{kind}/{name}"
+                if "rate_hz" not in dataset.attrs:
+                    raise RigInputError(
+                        f"{self.path}: /{path} has no rate_hz attribute, so its samples have"
+                        " no times; the log is damaged"
+                    )
                 rate_hz, t0_s = layout.series_clock(self.path, path, dataset)
                 if dataset.ndim != 1 or dataset.dtype.kind not in "fiu":
                     raise RigInputError(
@@ -289,10 +294,34 @@ def open_log(path: str | Path) -> RunLog:
             layout.readable_format_version(path, file.attrs.get("format_version", 0))
             if layout.STATUS_PATH not in file:
                 raise RigInputError(f"{path}: rig log without /status; the file is damaged")
+            _check_tables(path, file)
             return RunLog(path, file)
     except BaseException:
         file.close()
         raise
+
+
+def _check_tables(path: Path, file: h5py.File) -> None:
+    """`/status` must read a status and `/events`, `/steps` be the tables the writer makes."""
+    status = _plain(file[layout.STATUS_PATH][()])
+    known = (layout.STATUS_RUNNING, *FINAL_STATUSES)
+    if status not in known:
+        raise RigInputError(
+            f"{path}: /status reads {status!r}, expected one of {', '.join(known)};"
+            " the file is damaged"
+        )
+    for table_path, dtype in (
+        (layout.EVENTS_PATH, layout.EVENT_DTYPE),
+        (layout.STEPS_PATH, layout.STEP_DTYPE),
+    ):
+        table = file.get(table_path)
+        fields = set(table.dtype.names or ()) if isinstance(table, h5py.Dataset) else set()
+        missing = [name for name in dtype.names or () if name not in fields]
+        if missing:
+            raise RigInputError(
+                f"{path}: {table_path} is not the table a rig log holds (no"
+                f" {', '.join(missing)}); the file is damaged"
+            )
 
 
 def _plain(value: Any) -> Any:

@@ -11,6 +11,7 @@ import subprocess
 import sys
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import h5py
 import numpy as np
@@ -256,6 +257,47 @@ def test_a_log_with_a_damaged_object_header_is_refused_and_listed_as_unreadable(
     statuses = {Path(run["path"]).name: run["status"] for run in json.loads(out)["runs"]}
     assert statuses == {"damaged.h5": "unreadable", "good.h5": "completed"}
     assert sorted(path.name for path in tmp_path.iterdir()) == ["damaged.h5", "good.h5"]
+
+
+def _status_123(f: h5py.File) -> None:
+    del f["status"]
+    f["status"] = 123
+
+
+def _events_plain(f: h5py.File) -> None:
+    del f["events"]
+    f["events"] = np.zeros(3)
+
+
+def _no_clock(f: h5py.File) -> None:
+    del f["channels/thrust_rod"].attrs["rate_hz"]
+
+
+@pytest.mark.parametrize(
+    ("damage", "message"),
+    [
+        (_status_123, "/status reads 123, expected one of running, completed"),
+        (_events_plain, "/events is not the table a rig log holds (no t_s, severity"),
+        (_no_clock, "/channels/thrust_rod has no rate_hz attribute"),
+    ],
+    ids=["status", "events", "clock"],
+)
+def test_a_log_with_a_damaged_structure_is_refused(
+    runs_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture, damage: Any, message: str
+) -> None:
+    log = tmp_path / "damaged.h5"
+    shutil.copy(runs_dir / "good.h5", log)
+    with h5py.File(log, "r+") as f:
+        damage(f)
+    for command in ("show", "plot"):
+        argv = ["review", command, str(log), "--json"]
+        if command == "plot":
+            argv[3:3] = ["-o", str(tmp_path / "x.png")]
+        status, out = _run_cli(argv, capsys)
+        assert status == 2
+        error = json.loads(out)["error"]
+        assert message in error and "damaged" in error
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["damaged.h5"]
 
 
 def test_a_log_still_being_written_shows_as_incomplete(tmp_path: Path) -> None:
