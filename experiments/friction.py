@@ -164,6 +164,14 @@ def validate(params: ParameterSet, stand: StandConfig) -> list[Violation]:
         )
     if len(params["speeds"]) < 3:
         violations.append(Violation("speeds", "the fit needs at least three speeds"))
+    if len(set(params["axial_loads"])) < 2:
+        violations.append(
+            Violation(
+                "axial_loads",
+                "the fit needs at least two different loads: at one load the load-dependent"
+                " torque cannot be told from the Coulomb torque",
+            )
+        )
     return violations
 
 

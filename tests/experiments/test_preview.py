@@ -68,6 +68,7 @@ def test_defaults_pass_preview(experiment: str, capsys: pytest.CaptureFixture[st
         ("transient", "levels=30 kip, 10 kip", "levels", "must rise"),
         ("transient", "levels=10 kip, 10 kip", "levels", "must rise"),
         ("transverse", "stroke=14 in", "stroke", "half the medium cylinder's"),
+        ("friction", "axial_loads=2 kip", "axial_loads", "at least two different loads"),
         ("transient", "holding_torque=0 N*m", "holding_torque", "no torque to hold the nut"),
         ("transient", "holding_torque=5000 N*m", "holding_torque", "exceeds the motor's peak"),
     ],
