@@ -99,6 +99,8 @@ def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[st
         t, command = data.series("force_command", *window)
         _, feedback = data.series("force_feedback", *window)
         completed = data.completed(sine)
+    if t.size < 2:  # the run ended within the sine's first period
+        return {"verdict": _verdict(completed=False, worst=math.nan, limit=math.nan)}
     command_fit = sine_fit(t, command, frequency)
     feedback_fit = sine_fit(t, feedback, frequency)
     peak_error = (float(np.max(feedback)) - float(np.max(command))) / float(np.max(command))

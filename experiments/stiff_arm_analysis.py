@@ -73,6 +73,8 @@ def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[st
         period_samples = max(2, round(data.rate_hz("thrust_rod") / params["frequency"]))
         settle_force = data.step_series("thrust_rod", "settle")[1]
         settle_position = data.step_series("axial_position", "settle")[1]
+    if force.size < 2:  # the run ended as the load cycles began
+        return {"verdict": INCOMPLETE, "hysteresis_loop_area_in_lbf": []}
     preload_force = float(np.mean(settle_force[-50:])) if settle_force.size else float(force[0])
     preload_position = (
         float(np.mean(settle_position[-50:])) if settle_position.size else float(position[0])

@@ -751,6 +751,13 @@ class Runner:
         self.io.drive.set_torque_limit(command.torque_limit_nm)
         peak_nm = self.stand.motor.torque_constant_nm_per_a * self.stand.motor.peak_current_a
         limit_nm = peak_nm if command.torque_limit_nm is None else command.torque_limit_nm
+        if not limit_nm > 0:
+            raise _StopRunError(
+                "aborted",
+                f"a torque limit of {limit_nm:g} N*m leaves the motor no torque",
+                True,
+                "plan",
+            )
         self._torque_limit_nm = min(limit_nm, peak_nm)
         # A plan that limits the torque below the peak lets the load back-drive the screw;
         # the motor's trips then say so rather than blame a jam.
@@ -1269,13 +1276,13 @@ class Runner:
             if trip is None:
                 fraction = abs(self._drive.motor_torque_nm) / self._torque_limit_nm
                 trip = self._stall.update(fraction, t_s)
-            if trip is not None and self._motor_may_yield:
-                measured = trip.message.split(": ", 1)[0]
-                trip = replace(
-                    trip,
-                    message=f"{measured}: the load is back-driving the screw past the"
-                    f" {self._torque_limit_nm:.4g} N*m the plan limits the motor to",
-                )
+                if trip is not None and self._motor_may_yield:
+                    measured = trip.message.split(": ", 1)[0]
+                    trip = replace(
+                        trip,
+                        message=f"{measured}: the load is back-driving the screw past the"
+                        f" {self._torque_limit_nm:.4g} N*m the plan limits the motor to",
+                    )
             if trip is not None:
                 self._pending_trips.append(trip)
 

@@ -35,6 +35,7 @@ from rig.health.tick import TickMonitor
 from rig.live import LiveView
 from rig.planning import Prepared, RunRequest, prepare, refuse_if_unsafe
 from rig.record import ChannelSpec, ClockedGroup, Panel, RunInfo, RunRecorder, append_results
+from rig.record.writer import PARTIAL_SUFFIX
 from rig.runner import CONTROL_COLUMNS, Event, Runner, RunOptions, RunOutcome
 from rig.stand import AnalogChannelInfo
 from rig.viewer import viewer_problem
@@ -84,7 +85,8 @@ def new_run_id(experiment: str, out_dir: Path) -> str:
     stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     base = f"{stamp}-{experiment}"
     run_id, counter = base, 1
-    while (out_dir / f"{run_id}.h5").exists():
+    taken = (".h5", f".h5{PARTIAL_SUFFIX}")  # a `.partial` is a log a killed run was creating
+    while any((out_dir / f"{run_id}{suffix}").exists() for suffix in taken):
         counter += 1
         run_id = f"{base}-{counter}"
     return run_id
@@ -345,6 +347,10 @@ def _groups(
 ) -> list[ClockedGroup]:
     control_rate_hz = runner.control_rate_hz
     analog = analog_group(runner.io.analog, scan_rate_hz)
+    # A tick's rows (control, health, and the drive's cycle when it falls on the tick) come
+    # from its newest scan, taken one control period less one scan period after the tick's
+    # first: stamped so, a row's feedback lines up with the channel it was read from.
+    tick_t0_s = 1.0 / control_rate_hz - 1.0 / scan_rate_hz
     drive = ClockedGroup(
         "drive",
         kind="channels",
@@ -359,17 +365,14 @@ def _groups(
             )
             for name, channel in stand.drive_channels.items()
         ],
+        t0_s=tick_t0_s,
     )
-    # A control row is computed from its tick's newest scan, taken one control period less
-    # one scan period after the tick's first: stamped so, its feedback lines up with the
-    # channel it was read from.
-    control_t0_s = 1.0 / control_rate_hz - 1.0 / scan_rate_hz
     control = ClockedGroup(
         "control",
         kind="control",
         rate_hz=control_rate_hz,
         channels=[ChannelSpec(name, units, dtype="float64") for name, units in CONTROL_COLUMNS],
-        t0_s=control_t0_s,
+        t0_s=tick_t0_s,
     )
     groups = [analog, drive, control]
     if monitor is not None:
@@ -379,7 +382,7 @@ def _groups(
                 kind="health",
                 rate_hz=control_rate_hz,
                 channels=[ChannelSpec(name, units) for name, units in monitor.units()],
-                t0_s=control_t0_s,
+                t0_s=tick_t0_s,
             )
         )
     return groups

@@ -13,11 +13,16 @@ from rich.console import Console
 from rig.errors import NotBuiltError
 from rig.json_text import to_json
 
+#: Columns a table may take when stdout is a file or a pipe: room for every cell whole.
+PIPED_WIDTH = 400
 #: Progress, prompts and messages go to stderr, so stdout carries only a command's result.
 console = Console(stderr=True, highlight=False)
 #: A command's result without `--json` (tables, verdicts, what was written): stdout, so
-#: it can be redirected to a file or piped to grep as any command's output is.
-output = Console(highlight=False)
+#: it can be redirected to a file or piped to grep as any command's output is. Into a
+#: file or a pipe nothing is wrapped or cut to fit a terminal's 80 columns.
+output = Console(
+    highlight=False, soft_wrap=True, width=None if sys.stdout.isatty() else PIPED_WIDTH
+)
 
 
 def lazy(module: str, function: str) -> Callable[[argparse.Namespace], int]:

@@ -150,13 +150,6 @@ class RunLog:
         """The longest time covered by any series."""
         return max((info.duration_s for info in self.series.values()), default=0.0)
 
-    @property
-    def fastest_series(self) -> SeriesInfo | None:
-        """The series of the fastest clock (the longest of those), or None in a log without any."""
-        return max(
-            self.series.values(), key=lambda info: (info.rate_hz, info.n_samples), default=None
-        )
-
     def _find_series(self) -> dict[str, SeriesInfo]:
         """Every sample-clocked 1-D series under /channels, /control and /health."""
         found: dict[str, SeriesInfo] = {}

@@ -38,10 +38,12 @@ def plot_log(
             f"-o {out}: a plot is written as one of {', '.join('.' + f for f in sorted(formats))}"
         )
     with open_log(path) as log, replacing(out) as temporary, reading(path):
-        start_s, end_s = run_window(log.fastest_series, t_from_s, t_to_s, log.path)
         panels = _panels(log, channels)
         if not panels:
             raise RigInputError(f"{log.path} has no series to plot")
+        drawn = [info for _, members in panels for info in members]
+        fastest = max(drawn, key=lambda info: (info.rate_hz, info.n_samples))
+        start_s, end_s = run_window(fastest, t_from_s, t_to_s, log.path)
         height_in = 1.2 + 2.2 * len(panels)
         figure = Figure(figsize=(12, height_in))
         axes = figure.subplots(len(panels), 1, sharex=True, squeeze=False)[:, 0]

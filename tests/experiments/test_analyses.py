@@ -1224,3 +1224,17 @@ def test_a_run_tripped_in_its_first_step_is_analysed_as_incomplete(
 
     assert results["verdict"] == verdict
     assert "phase_lag_ok" not in results
+
+
+def test_a_run_tripped_in_the_sines_first_period_is_analysed_as_incomplete(
+    tmp_path: Path,
+) -> None:
+    experiment = load_tracking.EXPERIMENT
+    params = parameters(experiment)
+    plan = experiment.plan(params, stand())
+    spans = until(lay_out(plan, {"sine": "tripped"}), "sine")
+    spans[-1] = replace(spans[-1], t_end_s=spans[-1].t_start_s + 0.5 / params["frequency"])
+    log = write_log(tmp_path / "early.h5", experiment, params, plan, spans, {}, status="tripped")
+    assert experiment.analyze(log, params, stand()) == {
+        "verdict": "incomplete: the sine did not finish"
+    }

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from rig.cli import main
-from rig.record import ChannelSpec, ClockedGroup, LogWriter, RunRecorder
+from rig.record import ChannelSpec, ClockedGroup, LogWriter, RunRecorder, append_results
 from rig.record.synthetic import synthetic_info, write_synthetic_run
 from rig.review import export_csv, open_log, range_stats
 
@@ -144,6 +144,27 @@ def test_export_reads_back_as_the_stored_values_exactly(tmp_path: Path) -> None:
     times = [float(row[0]) for row in rows]
     assert len(set(times)) == n
     assert times[1] - times[0] == pytest.approx(1 / rate_hz, abs=1e-9)
+
+
+def test_a_plot_window_with_none_of_the_drawn_samples_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """The control clock starts half a millisecond in; a window before it draws nothing."""
+    analog = ClockedGroup("analog", "channels", 2000.0, [ChannelSpec("thrust_rod", "lbf")])
+    control = ClockedGroup(
+        "control", "control", 1000.0, [ChannelSpec("force_feedback", "lbf")], t0_s=0.0005
+    )
+    log = tmp_path / "clocks.h5"
+    writer = LogWriter(log, synthetic_info("clocks"), [analog, control])
+    writer.append_block("analog", np.zeros((2000, 1)))
+    writer.append_block("control", np.zeros((1000, 1)))
+    writer.close("completed")
+    argv = ["review", "plot", str(log), "--channels", "control/force_feedback"]
+    argv += ["--from", "0", "--to", "0.0004", "-o", str(tmp_path / "x.png"), "--json"]
+    status, out = _run_cli(argv, capsys)
+    assert status == 2
+    assert "no samples in that window (the samples run from 0.0005 s" in json.loads(out)["error"]
+    assert not (tmp_path / "x.png").exists()
 
 
 def test_a_window_from_the_last_sample_exports_that_sample(runs_dir: Path, tmp_path: Path) -> None:
@@ -340,6 +361,20 @@ def test_the_human_readable_tables_are_the_commands_output(
     assert main(["review", "list", str(runs_dir)]) == 0
     listed = capsys.readouterr()
     assert listed.err == "" and "tripped" in listed.out
+
+
+def test_output_into_a_pipe_is_neither_wrapped_nor_cut(
+    runs_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    log = tmp_path / "a-run-id-longer-than-any-terminal-column-would-show-whole.h5"
+    shutil.copy(runs_dir / "good.h5", log)
+    note = "a long analysis note " * 12
+    append_results(log, {"note": note})
+    assert main(["review", "show", str(log)]) == 0
+    shown = capsys.readouterr().out
+    assert json.loads(shown[shown.index("results:") + len("results:") :]) == {"note": note}
+    assert main(["review", "list", str(tmp_path)]) == 0
+    assert "completed" in capsys.readouterr().out
 
 
 def test_nan_samples_are_counted_and_left_out_of_the_statistics(tmp_path: Path) -> None:

@@ -674,6 +674,28 @@ def test_a_motor_held_at_its_torque_limit_trips_with_the_cause_the_plan_implies(
     assert_safe(fake)
 
 
+def test_a_position_error_under_a_torque_limit_is_not_read_as_back_driving() -> None:
+    """The motor gives no torque at all: its position error is the loop's, not the load's."""
+    fake = FakeStand(STAND)
+    command = MotorCommand("position", Hold(10.0, 3.0), torque_limit_nm=330.0)
+    plan = Plan("test", (Step("hold", StepKind.HOLD, motor=command),))
+    outcome = Runner(fake, STAND, plan, options()).execute()
+    assert outcome.status == "tripped"
+    assert outcome.cause.startswith("motor position error")
+    assert "back-driving" not in outcome.cause
+    assert_safe(fake)
+
+
+def test_a_motor_step_limited_to_no_torque_is_refused_and_the_stand_left_safe() -> None:
+    fake = FakeStand(STAND)
+    command = MotorCommand("velocity", Hold(0.0, 1.0), torque_limit_nm=0.0)
+    plan = Plan("test", (Step("hold", StepKind.HOLD, motor=command),))
+    outcome = Runner(fake, STAND, plan, options()).execute()
+    assert outcome.status == "aborted"
+    assert outcome.cause == "a torque limit of 0 N*m leaves the motor no torque"
+    assert_safe(fake)
+
+
 def test_the_loop_pulses_the_watchdog_relay_four_times_per_drop_out_time() -> None:
     fake = FakeStand(STAND)
     changes: list[float] = []

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import sys
+from datetime import datetime, tzinfo
 from pathlib import Path
 
 import can
@@ -26,7 +27,7 @@ from rig.planning import RunRequest
 from rig.record import RunRecorder
 from rig.record.writer import LogWriter
 from rig.review import show_log
-from rig.session import RunResult, run
+from rig.session import RunResult, new_run_id, run
 
 #: A 2.4 s load-tracking plan.
 SHORT = (
@@ -57,12 +58,31 @@ def test_the_log_holds_every_event_of_the_run_and_review_lists_them_in_time_orde
         logged = [row["kind"].decode() for row in log["events"][()]]
         angle = json.loads(log["channels/screw_angle"].attrs["calibration"])
         torque = json.loads(log["channels/motor_torque"].attrs["calibration"])
+        tick_t0_s = {
+            log[path].attrs["t0_s"] for path in ("channels/screw_angle", "control/force_feedback")
+        }
     assert sorted(logged) == sorted(kinds)
     assert angle == {"kind": "encoder", "counts_per_screw_rev": 2500 * 4 * 2.0}
+    assert len(tick_t0_s) == 1, "the drive's cycle and the control row share their tick's stamp"
     assert torque == {"kind": "per_mille", "rated": pytest.approx(330.0)}
     shown = show_log(result.log)["events"]
     times = [event["t_s"] for event in shown]
     assert times == sorted(times) and max(times) <= result.sim_time_s
+
+
+def test_a_run_name_left_by_a_log_being_created_is_not_taken_again(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    class FrozenClock(datetime):
+        @classmethod
+        def now(cls, tz: tzinfo | None = None) -> FrozenClock:
+            return cls(2026, 12, 12, 20, 0, 0, tzinfo=tz)
+
+    monkeypatch.setattr(rig.session, "datetime", FrozenClock)
+    first = new_run_id("friction", tmp_path)
+    assert first == "20261212T200000Z-friction"
+    (tmp_path / f"{first}.h5.partial").write_bytes(b"")
+    assert new_run_id("friction", tmp_path) == f"{first}-2"
 
 
 def test_a_live_view_that_fails_leaves_the_run_and_its_log_whole(
