@@ -748,7 +748,6 @@ class Runner:
             motor.mode = command.mode
         angle_now = self._drive.screw_angle_rev * 2 * math.pi
         motor.origin_rad = angle_now if command.relative else self._armed_angle_rad
-        self.io.drive.set_torque_limit(command.torque_limit_nm)
         peak_nm = self.stand.motor.torque_constant_nm_per_a * self.stand.motor.peak_current_a
         limit_nm = peak_nm if command.torque_limit_nm is None else command.torque_limit_nm
         if not limit_nm > 0:
@@ -758,6 +757,7 @@ class Runner:
                 True,
                 "plan",
             )
+        self.io.drive.set_torque_limit(command.torque_limit_nm)
         self._torque_limit_nm = min(limit_nm, peak_nm)
         # A plan that limits the torque below the peak lets the load back-drive the screw;
         # the motor's trips then say so rather than blame a jam.
