@@ -176,14 +176,16 @@ def _groups(
         for name, channel in stand_config.drive_channels.items()
     ]
     control = [ChannelSpec(name, units, dtype="float64") for name, units in CONTROL_COLUMNS]
+    # stamped at the tick's newest scan, as the runtime stamps them
+    tick_t0_s = 1.0 / control_rate_hz - 1.0 / scan_rate_hz
     groups = [
         _analog_group(stand_config, scan_rate_hz),
-        ClockedGroup("drive", "channels", drive_rate_hz, drive),
-        ClockedGroup("control", "control", control_rate_hz, control),
+        ClockedGroup("drive", "channels", drive_rate_hz, drive, t0_s=tick_t0_s),
+        ClockedGroup("control", "control", control_rate_hz, control, t0_s=tick_t0_s),
     ]
     if health_columns:
         health = [ChannelSpec(name, units) for name, units in health_columns]
-        groups.append(ClockedGroup("health", "health", control_rate_hz, health))
+        groups.append(ClockedGroup("health", "health", control_rate_hz, health, t0_s=tick_t0_s))
     return groups
 
 

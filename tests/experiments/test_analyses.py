@@ -945,6 +945,9 @@ TRAIN_LAG_DEG = 8.0
 NUT_REST_IN = 0.5
 SCREW_LEAD_IN = 0.5
 #: Screw turns while each level's transient back-drives it, and what stays when it settles.
+#: How long into a transient step the screw starts to give: the load builds first. Later
+#: than the step's first drive sample, which comes at the tick's newest scan.
+BACKDRIVE_ONSET_S = 0.005
 SMALL_BACKDRIVE_REV = {
     "L1": (0.02, 0.0),
     "L2": (0.04, 0.0),
@@ -998,7 +1001,8 @@ def transient_signals(
         def bump(
             tau: np.ndarray, turns: float = turns, left: float = left, base: float = base_rev
         ) -> np.ndarray:
-            """Out by `turns` in 0.2 s, back to `left` over the next 0.3 s."""
+            """Out by `turns` in 0.2 s once the load has built, back to `left` over 0.3 s."""
+            tau = tau - BACKDRIVE_ONSET_S
             out = np.sin(np.pi / 2 * np.clip(tau / 0.2, 0.0, 1.0))
             back = np.sin(np.pi / 2 * np.clip((tau - 0.2) / 0.3, 0.0, 1.0))
             return base + turns * out - (turns - left) * back
