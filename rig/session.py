@@ -30,8 +30,8 @@ from rig import __version__
 from rig.backends import build_stand
 from rig.config import DriveChannel, StandConfig
 from rig.errors import RigInputError
-from rig.health import MachineParameters, MeasurementNoise
-from rig.health.tick import TickMonitor
+from rig.health import MachineParameters
+from rig.health.tick import DRIVE_NOISE, TickMonitor
 from rig.live import LiveView
 from rig.planning import Prepared, RunRequest, prepare, refuse_if_unsafe
 from rig.record import ChannelSpec, ClockedGroup, Panel, RunInfo, RunRecorder, append_results
@@ -400,11 +400,6 @@ def _drive_calibration_json(channel: DriveChannel, stand: StandConfig) -> str:
     return json.dumps(calibration)
 
 
-#: Measurement noise the on-line monitor assumes for the drive's current and speed.
-DRIVE_CURRENT_NOISE_A = 0.5
-DRIVE_SPEED_NOISE_RAD_S = 0.5
-
-
 def health_monitor(stand: StandConfig, control_rate_hz: float) -> TickMonitor:
     """The seed's Kalman bank on the stand's motor, on the control clock (fed in blocks)."""
     motor = stand.motor
@@ -418,7 +413,7 @@ def health_monitor(stand: StandConfig, control_rate_hz: float) -> TickMonitor:
     return TickMonitor.for_machine(
         machine,
         dt_s=1.0 / control_rate_hz,
-        noise=MeasurementNoise(DRIVE_CURRENT_NOISE_A, DRIVE_SPEED_NOISE_RAD_S),
+        noise=DRIVE_NOISE,
         rated_speed_rad_s=motor.rated_speed_rad_s,
         rated_current_a=motor.rated_current_a,
     )

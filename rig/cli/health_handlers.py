@@ -9,8 +9,13 @@ from typing import Any
 
 from rig.cli.common import console, print_json
 from rig.errors import RigInputError
-from rig.health.machine_file import HealthSetup, load_machine_file, machine_from_stand_toml
-from rig.health.offline import assess, setup_from_machine
+from rig.health.machine_file import (
+    HealthSetup,
+    load_machine_file,
+    machine_from_stand_toml,
+    motor_ratings_from_stand_toml,
+)
+from rig.health.offline import assess, setup_as_on_line, setup_from_machine
 from rig.health.records import MotorRecord, read_record
 from rig.health.settings import ESTIMATORS
 
@@ -53,7 +58,11 @@ def _setup(args: argparse.Namespace, record: MotorRecord) -> HealthSetup:
         return load_machine_file(args.machine)
     if record.stand_toml is not None:
         source = f"{record.source}:/config/stand [motor]"
-        return setup_from_machine(machine_from_stand_toml(record.stand_toml, source), source)
+        machine = machine_from_stand_toml(record.stand_toml, source)
+        ratings = motor_ratings_from_stand_toml(record.stand_toml, source)
+        if ratings is None:
+            return setup_from_machine(machine, source)
+        return setup_as_on_line(machine, *ratings, source)
     if record.source.endswith((".h5", ".hdf5")):
         raise RigInputError(
             f"{record.source}: the log holds no /config/stand to take the motor from;"

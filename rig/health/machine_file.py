@@ -158,6 +158,21 @@ def machine_from_stand_toml(text: str, source: str) -> MachineParameters:
     )
 
 
+def motor_ratings_from_stand_toml(text: str, source: str) -> tuple[float, float] | None:
+    """(rated speed rad/s, rated current A) of a stand config's [motor], if it gives both.
+
+    The on-line monitor sizes its input uncertainty from them; an off-line
+    estimate of a run's log does the same to give the run's own verdict.
+    """
+    motor = tomllib.loads(text).get("motor", {})
+    if not isinstance(motor, dict) or not {"rated_speed", "rated_current"} <= motor.keys():
+        return None
+    return (
+        _positive_quantity(source, "[motor] rated_speed", motor["rated_speed"], "rad/s"),
+        _positive_quantity(source, "[motor] rated_current", motor["rated_current"], "A"),
+    )
+
+
 def _read_toml(path: Path) -> dict[str, Any]:
     """Parse a TOML file, with the file named in every error."""
     try:

@@ -27,6 +27,7 @@ from rig.health.settings import (
     MeasurementNoise,
     default_input_noise,
 )
+from rig.health.tick import DRIVE_NOISE
 from rig.health.types import BoolArray, FloatArray
 
 #: Samples per call to the monitor: bounds memory for long logs and big banks.
@@ -185,6 +186,31 @@ def setup_from_machine(machine: MachineParameters, source: str) -> HealthSetup:
         machine=machine,
         km_fractions=DEFAULT_KM_FRACTIONS,
         noise=None,
+        detection=DetectionConfig(),
+        source=source,
+    )
+
+
+def setup_as_on_line(
+    machine: MachineParameters, rated_speed_rad_s: float, rated_current_a: float, source: str
+) -> HealthSetup:
+    """The setup the runtime's monitor ran with on this machine (rig.session.health_monitor).
+
+    Its measurement noise, and its input uncertainty sized from the motor's
+    ratings rather than from the data, so an off-line estimate of a run's
+    log repeats the run's own verdict.
+    """
+    voltage_noise_v, load_torque_noise_nm = default_input_noise(
+        machine.km_nm_per_a * rated_speed_rad_s, machine.km_nm_per_a * rated_current_a
+    )
+    return HealthSetup(
+        machine=machine,
+        km_fractions=DEFAULT_KM_FRACTIONS,
+        noise=DRIVE_NOISE,
+        bank_options={
+            "voltage_noise_v": voltage_noise_v,
+            "load_torque_noise_nm": load_torque_noise_nm,
+        },
         detection=DetectionConfig(),
         source=source,
     )

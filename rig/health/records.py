@@ -31,6 +31,8 @@ LOG_SIGNALS: dict[str, tuple[str, str]] = {
     "/control/load_torque": ("load_torque_nm", "N*m"),
 }
 STAND_CONFIG_DATASET = "/config/stand"
+#: An on-line monitor output: finite where the monitor ran, NaN where the drive was off.
+MONITOR_TRACE = "/health/km_fraction"
 #: Steps may differ from the mean step by this fraction before sampling counts as non-uniform.
 SAMPLING_TOLERANCE = 1e-3
 
@@ -219,6 +221,7 @@ def read_rig_log(path: str | Path) -> MotorRecord:
                 ) from exc
             clocks[name] = layout.series_clock(path, name.lstrip("/"), dataset, t0_default=None)
         stand_toml = _text(log[STAND_CONFIG_DATASET][()]) if STAND_CONFIG_DATASET in log else None
+        monitored = _monitored(log, clocks[next(iter(LOG_SIGNALS))])
     rates = {rate for rate, _ in clocks.values()}
     starts = {t0 for _, t0 in clocks.values()}
     if len(rates) != 1 or len(starts) != 1:
@@ -236,19 +239,58 @@ def read_rig_log(path: str | Path) -> MotorRecord:
             f"series lengths differ ({', '.join(f'{k} {v}' for k, v in lengths.items())}); "
             f"using the first {shortest} samples of each (a run that did not close cleanly)"
         )
-    if shortest < 2:
-        raise RigInputError(f"{path}: the motor series hold {shortest} samples, need at least 2")
+    t0_s, dt_s = starts.pop(), 1.0 / rates.pop()
+    first, stop = 0, shortest
+    if monitored is not None:
+        first, stop = _first_stretch(monitored[:shortest])
+        if stop - first < shortest:
+            notes.append(
+                f"the on-line monitor ran from {t0_s + first * dt_s:.3f} s to"
+                f" {t0_s + (stop - 1) * dt_s:.3f} s, with the drive on; estimated over"
+                " that stretch, as on line"
+            )
+    if stop - first < 2:
+        raise RigInputError(
+            f"{path}: the motor series hold {stop - first} samples, need at least 2"
+        )
     return MotorRecord(
         source=str(path),
-        t0_s=starts.pop(),
-        dt_s=1.0 / rates.pop(),
-        current_a=signals["current_a"][:shortest],
-        speed_rad_s=signals["speed_rad_s"][:shortest],
-        voltage_v=signals["voltage_v"][:shortest],
-        load_torque_nm=signals["load_torque_nm"][:shortest],
+        t0_s=t0_s + first * dt_s,
+        dt_s=dt_s,
+        current_a=signals["current_a"][first:stop],
+        speed_rad_s=signals["speed_rad_s"][first:stop],
+        voltage_v=signals["voltage_v"][first:stop],
+        load_torque_nm=signals["load_torque_nm"][first:stop],
         stand_toml=stand_toml,
         notes=notes,
     )
+
+
+def _first_stretch(monitored: np.ndarray) -> tuple[int, int]:
+    """Start and stop of the first run of True in `monitored` (the whole when there is none)."""
+    on = np.flatnonzero(monitored)
+    if not on.size:
+        return 0, monitored.shape[0]
+    first = int(on[0])
+    gaps = np.flatnonzero(~monitored[first:])
+    return first, first + int(gaps[0]) if gaps.size else monitored.shape[0]
+
+
+def _monitored(log: h5py.File, clock: tuple[float, float]) -> np.ndarray | None:
+    """Where the on-line monitor ran (its `/health/km_fraction` finite), or None if not logged.
+
+    The runtime runs the monitor only while the drive is on, and starts it
+    afresh when the drive comes on; the samples before, the drive's idle
+    values, would start an off-line estimate from another state.
+    """
+    dataset = log.get(MONITOR_TRACE)
+    if not isinstance(dataset, h5py.Dataset) or dataset.ndim != 1:
+        return None
+    rate_hz = dataset.attrs.get("rate_hz")
+    t0_s = float(dataset.attrs.get("t0_s", 0.0))
+    if rate_hz is None or (float(rate_hz), t0_s) != clock:
+        return None
+    return np.isfinite(np.asarray(dataset[()], dtype=float))
 
 
 def _text(value: object) -> str:

@@ -27,6 +27,8 @@ from rig.health.types import FloatArray
 
 #: The seed's bank: k_m at 20 … 100 % of nominal.
 DEFAULT_KM_FRACTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)
+#: Measurement noise the on-line monitor assumes for the drive's current (A) and speed (rad/s).
+DRIVE_NOISE = MeasurementNoise(current_a=0.5, speed_rad_s=0.5)
 
 
 class TickMonitor:

@@ -2,8 +2,8 @@
 
 The drive's motor loses 30 % of its flux five seconds in (`--fault
 flux-weakening@5:0.7`): the on-line monitor must flag it in the run's results,
-`rig health estimate` must find it again in the log, and a run without the
-fault must raise no alarm.
+`rig health estimate` must give the run's own verdict again from the log, and a
+run without the fault must raise no alarm.
 """
 
 from __future__ import annotations
@@ -11,6 +11,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import h5py
+import numpy as np
 import pytest
 
 from rig.cli import main
@@ -50,9 +52,16 @@ def test_health_estimate_finds_the_fault_again_in_the_log(
     summary = json.loads(captured.out)
     assert summary["method"] == "ekf"
     assert summary["fault_detected"] is True
-    assert FAULT_TIME_S < summary["detection_time_s"] < FAULT_TIME_S + 2.0
-    assert summary["km_final_fraction"] == pytest.approx(KM_FRACTION, rel=0.05)
-    assert summary["samples"] == pytest.approx(weakened.sim_time_s * 1000, rel=0.01)
+    # The run's own verdict again: same stretch of samples, same noise settings.
+    on_line = weakened.results
+    assert summary["detection_time_s"] == pytest.approx(
+        on_line["health_detection_time_s"], abs=0.02
+    )
+    assert summary["km_final_fraction"] == pytest.approx(on_line["km_fraction_final"], abs=0.002)
+    with h5py.File(weakened.log, "r") as log:
+        monitored = int(np.isfinite(log["health/km_fraction"][()]).sum())
+    assert summary["samples"] == monitored
+    assert any("the on-line monitor ran from" in note for note in summary["notes"])
 
 
 def test_no_alarm_without_the_fault(tmp_path: Path) -> None:
