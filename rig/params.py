@@ -54,12 +54,12 @@ class Parameter:
 
     def _convert(self, value: Any) -> Any:
         if self.kind == "quantity":
-            return parse_quantity(_text(value), self.unit)
+            return parse_quantity(self._text(value), self.unit)
         if self.kind == "quantity_list":
             items = _split_list(value)
             if not items:
                 raise ValueError("expected a non-empty list of quantities")
-            return [parse_quantity(_text(item), self.unit) for item in items]
+            return [parse_quantity(self._text(item), self.unit) for item in items]
         if self.kind == "integer":
             if isinstance(value, bool) or not isinstance(value, int | str):
                 raise ValueError(f"expected a whole number, got {value!r}")
@@ -76,10 +76,21 @@ class Parameter:
             return number
         if self.kind == "choice":
             if value not in self.choices:
-                raise ValueError(f"expected one of {', '.join(self.choices)}; got {value!r}")
+                raise ValueError(
+                    f"expected one of {', '.join(self.choices)}; got {_as_typed(value)}"
+                )
             return value
         if not isinstance(value, str):
             raise ValueError(f"expected text, got {value!r}")
+        return value
+
+    def _text(self, value: Any) -> str:
+        """A quantity's text; a bare number is refused with the unit it lacks shown."""
+        if isinstance(value, bool) or not isinstance(value, str):
+            example = self.default[0] if isinstance(self.default, list | tuple) else self.default
+            raise ValueError(
+                f"expected a quantity with its unit, as in {example!r}; got {_as_typed(value)}"
+            )
         return value
 
     def _check_bounds(self, number: float, where: str) -> None:
@@ -102,10 +113,11 @@ class Parameter:
         return f"{convert(number, self.unit, unit):.6g} {unit}".strip()
 
 
-def _text(value: Any) -> str:
-    if isinstance(value, bool) or not isinstance(value, str):
-        raise ValueError(f"expected a quantity with its unit as text, got {value!r}")
-    return value
+def _as_typed(value: Any) -> str:
+    """A value as the user typed it: TOML's `false`, not Python's `False`."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return repr(value) if isinstance(value, str) else str(value)
 
 
 def _split_list(value: Any) -> list[Any]:
