@@ -42,7 +42,7 @@ def test_set_overrides_and_file(tmp_path: Path) -> None:
     [
         ("peak_force=90 psi", "peak_force"),
         ("peak_force=90", "expected a quantity with its unit, as in '80 kip'; got 90"),
-        ("levels=10, 40", "'10' has no unit (expected a force such as '1 N')"),
+        ("levels=10, 40", "'10' has no unit"),
         ("profile=false", "expected one of standard, file; got false"),
         ("bogus=1", "unknown parameter 'bogus'"),
         ("cycles=0", "below the minimum"),
