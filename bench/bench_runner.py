@@ -89,9 +89,9 @@ def _loop(with_health: bool) -> tuple[float, float]:
             late_tick_threshold=stand.acquisition.late_tick_threshold,
             yes=True,
         )
-        monitor = health_monitor(stand, options.control_rate_hz) if with_health else None
-        runner = Runner(io, stand, prepared.plan, options, monitor=monitor)
+        runner = Runner(io, stand, prepared.plan, options)
         runner.configure_acquisition()
+        runner.monitor = health_monitor(stand, runner.control_rate_hz) if with_health else None
         start = time.perf_counter()
         outcome = runner.execute()
         wall_s = time.perf_counter() - start

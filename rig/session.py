@@ -136,15 +136,17 @@ def run(
             yes=request.yes,
             paced=request.realtime or request.backend == "hardware",
         )
-        monitor = health_monitor(stand, options.control_rate_hz)
         total_s = plan.duration_s
 
         def step_progress(t_s: float, step: str) -> None:
             if progress is not None:
                 progress(t_s, total_s, step)
 
-        runner = Runner(io, stand, plan, options, monitor=monitor, progress=step_progress)
+        runner = Runner(io, stand, plan, options, progress=step_progress)
         achieved_hz = runner.configure_acquisition()
+        # on the tick rate the pacer achieves (999.001 Hz for 1 kHz asked), as the log is
+        monitor = health_monitor(stand, runner.control_rate_hz)
+        runner.monitor = monitor
         groups = _groups(runner, stand, achieved_hz, monitor)
         panels = [Panel(title, list(series)) for title, series in prepared.experiment.panels()]
         while True:

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from rig.errors import RigInputError
 from rig.health import kernels
 from rig.health.machine import MachineParameters
 from rig.health.machine_file import DEFAULT_KM_FRACTIONS, HealthSetup
@@ -200,9 +201,14 @@ def setup_as_on_line(
     ratings rather than from the data, so an off-line estimate of a run's
     log repeats the run's own verdict.
     """
-    voltage_noise_v, load_torque_noise_nm = default_input_noise(
-        machine.km_nm_per_a * rated_speed_rad_s, machine.km_nm_per_a * rated_current_a
-    )
+    back_emf_v = machine.km_nm_per_a * rated_speed_rad_s
+    torque_nm = machine.km_nm_per_a * rated_current_a
+    if not (math.isfinite(back_emf_v) and math.isfinite(torque_nm)):
+        raise RigInputError(
+            f"{source}: k_m times the rated speed or current is not a finite number;"
+            " expected the motor's real ratings"
+        )
+    voltage_noise_v, load_torque_noise_nm = default_input_noise(back_emf_v, torque_nm)
     return HealthSetup(
         machine=machine,
         km_fractions=DEFAULT_KM_FRACTIONS,

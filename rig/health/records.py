@@ -241,18 +241,23 @@ def read_rig_log(path: str | Path) -> MotorRecord:
         )
     t0_s, dt_s = starts.pop(), 1.0 / rates.pop()
     first, stop = 0, shortest
-    if monitored is not None:
-        first, stop = _first_stretch(monitored[:shortest])
-        if stop - first < shortest:
+    stretches = _stretches(_on_motor_clock(monitored, shortest)) if monitored is not None else []
+    if stretches:
+        first, stop = stretches[0]
+        ran = f"{t0_s + first * dt_s:.3f} s to {t0_s + (stop - 1) * dt_s:.3f} s"
+        if len(stretches) > 1:
             notes.append(
-                f"the on-line monitor ran from {t0_s + first * dt_s:.3f} s to"
-                f" {t0_s + (stop - 1) * dt_s:.3f} s, with the drive on; estimated over"
-                " that stretch, as on line"
+                f"the on-line monitor ran in {len(stretches)} stretches (the drive was switched"
+                f" off between them); estimated over the first, {ran}; it restarted on each"
+            )
+        elif stop - first < shortest:
+            notes.append(
+                f"the on-line monitor ran from {ran}, with the drive on; estimated over that"
+                " stretch, as on line"
             )
     if stop - first < 2:
-        raise RigInputError(
-            f"{path}: the motor series hold {stop - first} samples, need at least 2"
-        )
+        what = "the stretch the on-line monitor ran" if stretches else "the motor series"
+        raise RigInputError(f"{path}: {what} holds {stop - first} samples, need at least 2")
     return MotorRecord(
         source=str(path),
         t0_s=t0_s + first * dt_s,
@@ -266,14 +271,23 @@ def read_rig_log(path: str | Path) -> MotorRecord:
     )
 
 
-def _first_stretch(monitored: np.ndarray) -> tuple[int, int]:
-    """Start and stop of the first run of True in `monitored` (the whole when there is none)."""
-    on = np.flatnonzero(monitored)
-    if not on.size:
-        return 0, monitored.shape[0]
-    first = int(on[0])
-    gaps = np.flatnonzero(~monitored[first:])
-    return first, first + int(gaps[0]) if gaps.size else monitored.shape[0]
+def _on_motor_clock(monitored: np.ndarray, samples: int) -> np.ndarray:
+    """The monitor's trace over the motor series' samples.
+
+    A writer that died may leave the health series shorter: the monitor's
+    last state is taken to hold over the samples it did not record.
+    """
+    if monitored.shape[0] >= samples:
+        return monitored[:samples]
+    tail = bool(monitored[-1]) if monitored.size else False
+    return np.concatenate([monitored, np.full(samples - monitored.shape[0], tail)])
+
+
+def _stretches(monitored: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) of every run of True in `monitored`, in order."""
+    edges = np.diff(np.concatenate(([0], monitored.astype(np.int8), [0])))
+    starts, stops = np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist()
+    return list(zip(starts, stops, strict=True))
 
 
 def _monitored(log: h5py.File, clock: tuple[float, float]) -> np.ndarray | None:
@@ -284,11 +298,14 @@ def _monitored(log: h5py.File, clock: tuple[float, float]) -> np.ndarray | None:
     values, would start an off-line estimate from another state.
     """
     dataset = log.get(MONITOR_TRACE)
-    if not isinstance(dataset, h5py.Dataset) or dataset.ndim != 1:
+    if not isinstance(dataset, h5py.Dataset) or dataset.ndim != 1 or dataset.dtype.kind != "f":
         return None
-    rate_hz = dataset.attrs.get("rate_hz")
-    t0_s = float(dataset.attrs.get("t0_s", 0.0))
-    if rate_hz is None or (float(rate_hz), t0_s) != clock:
+    try:
+        rate_hz = float(dataset.attrs["rate_hz"])
+        t0_s = float(dataset.attrs.get("t0_s", 0.0))
+    except (KeyError, TypeError, ValueError):
+        return None  # not a series this reader can place on the motor's clock
+    if (rate_hz, t0_s) != clock:
         return None
     return np.isfinite(np.asarray(dataset[()], dtype=float))
 

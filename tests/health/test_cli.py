@@ -4,6 +4,7 @@ import json
 from pathlib import Path
 
 import h5py
+import numpy as np
 import pytest
 
 from rig.cli import main
@@ -239,3 +240,50 @@ def test_an_empty_file_and_a_folder_are_named_as_such(
     empty.write_bytes(b"")
     expect_input_error(capsys, [str(empty)], "empty, or not a CSV", "rig log (.h5)")
     expect_input_error(capsys, [str(tmp_path)], "is a folder")
+
+
+def _with_monitor_trace(log: Path, finite: slice | list[slice], samples: int) -> None:
+    """Add the on-line monitor's /health/km_fraction: finite where it ran, NaN elsewhere."""
+    trace = np.full(samples, np.nan)
+    for stretch in finite if isinstance(finite, list) else [finite]:
+        trace[stretch] = 1.0
+    with h5py.File(log, "r+") as f:
+        rate_hz = f["control/motor_current"].attrs["rate_hz"]
+        dataset = f.create_dataset("health/km_fraction", data=trace)
+        dataset.attrs.update({"units": "1", "rate_hz": rate_hz, "t0_s": 0.0})
+
+
+@pytest.mark.parametrize(
+    ("finite", "trace_samples", "estimated", "note"),
+    [
+        (slice(100, None), None, slice(100, None), "the on-line monitor ran from 0.100 s"),
+        ([slice(100, 300), slice(500, None)], None, slice(100, 300), "ran in 2 stretches"),
+        (slice(None, None), 900, slice(None, None), None),  # a writer that died early
+        (slice(0, 0), None, slice(None, None), None),  # the monitor never ran
+    ],
+    ids=["after-arm", "two-stretches", "short-trace", "never-ran"],
+)
+def test_a_rig_log_is_estimated_over_the_stretch_the_on_line_monitor_ran(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    seed_run: Scenario,
+    finite: slice | list[slice],
+    trace_samples: int | None,
+    estimated: slice,
+    note: str | None,
+) -> None:
+    log = write_rig_log(tmp_path / "run.h5", seed_run)
+    samples = seed_run.measurements.shape[0]
+    _with_monitor_trace(log, finite, trace_samples or samples)
+    summary = estimate_json(capsys, str(log))
+    assert summary["samples"] == len(range(samples)[estimated])
+    notes = [n for n in summary["notes"] if "on-line monitor" in n]
+    assert (note in notes[0]) if note else not notes
+
+
+def test_a_monitored_stretch_too_short_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], seed_run: Scenario
+) -> None:
+    log = write_rig_log(tmp_path / "run.h5", seed_run)
+    _with_monitor_trace(log, slice(50, 51), seed_run.measurements.shape[0])
+    expect_input_error(capsys, [str(log)], "the stretch the on-line monitor ran holds 1 samples")

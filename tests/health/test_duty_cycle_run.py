@@ -54,10 +54,12 @@ def test_health_estimate_finds_the_fault_again_in_the_log(
     assert summary["fault_detected"] is True
     # The run's own verdict again: same stretch of samples, same noise settings.
     on_line = weakened.results
+    # On line an event is stamped at its tick's end, off line at the tick's newest scan.
+    tick_s = 1e-3
     assert summary["detection_time_s"] == pytest.approx(
-        on_line["health_detection_time_s"], abs=0.02
+        on_line["health_detection_time_s"], abs=tick_s
     )
-    assert summary["km_final_fraction"] == pytest.approx(on_line["km_fraction_final"], abs=0.002)
+    assert summary["km_final_fraction"] == pytest.approx(on_line["km_fraction_final"], abs=1e-6)
     with h5py.File(weakened.log, "r") as log:
         monitored = int(np.isfinite(log["health/km_fraction"][()]).sum())
     assert summary["samples"] == monitored
