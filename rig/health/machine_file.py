@@ -164,7 +164,10 @@ def motor_ratings_from_stand_toml(text: str, source: str) -> tuple[float, float]
     The on-line monitor sizes its input uncertainty from them; an off-line
     estimate of a run's log does the same to give the run's own verdict.
     """
-    motor = tomllib.loads(text).get("motor", {})
+    try:
+        motor = tomllib.loads(text).get("motor", {})
+    except tomllib.TOMLDecodeError as exc:
+        raise RigInputError(f"{source}: stand config is not valid TOML ({exc})") from exc
     if not isinstance(motor, dict) or not {"rated_speed", "rated_current"} <= motor.keys():
         return None
     return (

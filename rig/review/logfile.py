@@ -74,7 +74,7 @@ def reading(path: str | Path) -> Iterator[None]:
 
 
 def run_window(
-    reference: SeriesInfo | None, t_from_s: float | None, t_to_s: float | None, log: Path
+    reference: SeriesInfo, t_from_s: float | None, t_to_s: float | None, log: Path
 ) -> tuple[float, float]:
     """The `--from`/`--to` window over the samples of `reference`; refused if it holds none.
 
@@ -86,7 +86,7 @@ def run_window(
         raise RigInputError(
             f"empty time window: --to {t_to_s:g} s is not after --from {t_from_s:g} s"
         )
-    if reference is None or reference.n_samples == 0:
+    if reference.n_samples == 0:
         raise RigInputError(f"{log}: the log holds no samples to show")
     first_s = reference.t0_s
     covered_to_s = reference.t0_s + reference.duration_s
