@@ -1472,6 +1472,8 @@ class Runner:
                 self._tick(control=True)
         finally:
             self.io.pace_realtime(False)
+        if self.progress is not None and self._current_step is not None:
+            self.progress(self.time_s, self._current_step.name)  # a display that stepped aside
         return bool(result and result[0])
 
     # --- the safe state -----------------------------------------------------------------------

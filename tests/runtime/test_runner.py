@@ -300,6 +300,19 @@ def test_a_confirmed_gate_logs_who_answered_it(yes: bool, answered_by: str) -> N
     assert fake.operator.asked == ([] if yes else ["Apply the design shock?"])
 
 
+def test_progress_is_reported_again_once_a_prompt_is_answered() -> None:
+    """A progress display that stepped aside for the prompt comes back at the answer."""
+    fake = FakeStand(STAND)
+    fake.operator.answers = [True]
+    reported: list[str] = []
+    plan = Plan("test", (gate("really?", "Apply the design shock?", destructive=True),))
+    runner = Runner(
+        fake, STAND, plan, options(yes=False), progress=lambda t_s, step: reported.append(step)
+    )
+    assert runner.execute().status == "completed"
+    assert reported == ["really?", "really?"]
+
+
 def test_destructive_gate_refused_on_hardware_unless_allowed() -> None:
     fake = FakeStand(STAND)
     plan = Plan("test", (gate("really?", "Shock?", destructive=True),))
