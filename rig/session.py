@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import gc
-import json
 import logging
 import math
 import os
@@ -32,6 +31,7 @@ from rig.config import DriveChannel, StandConfig
 from rig.errors import RigInputError
 from rig.health import MachineParameters
 from rig.health.tick import DRIVE_NOISE, TickMonitor
+from rig.json_text import to_json
 from rig.live import LiveView
 from rig.planning import Prepared, RunRequest, prepare, refuse_if_unsafe
 from rig.record import ChannelSpec, ClockedGroup, Panel, RunInfo, RunRecorder, append_results
@@ -399,7 +399,7 @@ def _drive_calibration_json(channel: DriveChannel, stand: StandConfig) -> str:
     calibration = channel.calibration.model_dump(by_alias=True)
     if calibration["kind"] == "encoder":
         calibration["counts_per_screw_rev"] = stand.encoder.counts_per_screw_rev
-    return json.dumps(calibration)
+    return to_json(calibration)
 
 
 def health_monitor(stand: StandConfig, control_rate_hz: float) -> TickMonitor:
