@@ -96,16 +96,21 @@ def test_h5dump_reads_the_log(synthetic_log: Path) -> None:
         assert done.returncode == 0, done.stderr
 
 
-def test_a_slow_writer_is_reported_and_drops_nothing(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def slow_writer(monkeypatch: pytest.MonkeyPatch, delay_s: float) -> None:
+    """Make every block the writer appends take `delay_s` longer."""
     original = LogWriter.append_block
 
     def slow_append(self: LogWriter, group: str, values: np.ndarray, raw: object = None) -> None:
-        time.sleep(0.2)
+        time.sleep(delay_s)
         original(self, group, values, raw)  # type: ignore[arg-type]
 
     monkeypatch.setattr(LogWriter, "append_block", slow_append)
+
+
+def test_a_slow_writer_is_reported_and_drops_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    slow_writer(monkeypatch, delay_s=0.2)
     group = ClockedGroup("fast", "channels", 10_000.0, [ChannelSpec("x", "V")])
     path = tmp_path / "slow.h5"
     recorder = RunRecorder(
@@ -131,12 +136,7 @@ def test_a_close_that_waits_for_the_writer_logs_the_catch_up_before_closing(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """The close waits for room like any hand-off; what that wait brings is logged first."""
-    original = LogWriter.append_block
-
-    def slow_append(self: LogWriter, group: str, values: np.ndarray, raw: object = None) -> None:
-        time.sleep(0.1)
-        original(self, group, values, raw)  # type: ignore[arg-type]
-
+    slow_writer(monkeypatch, delay_s=0.1)
     noted: list[str] = []
     original_note = RunRecorder._note
 
@@ -144,7 +144,6 @@ def test_a_close_that_waits_for_the_writer_logs_the_catch_up_before_closing(
         noted.append(kind)
         original_note(self, severity, kind, message)
 
-    monkeypatch.setattr(LogWriter, "append_block", slow_append)
     monkeypatch.setattr(RunRecorder, "_note", noting)
     group = ClockedGroup("fast", "channels", 10_000.0, [ChannelSpec("x", "V")])
     path = tmp_path / "closing.h5"

@@ -675,38 +675,36 @@ def test_a_motor_held_at_its_torque_limit_trips_with_the_cause_the_plan_implies(
     torque_limit_nm: float | None, diagnosis: str
 ) -> None:
     """At the peak the screw is jammed; at a limit the plan set, the load is back-driving it."""
-    fake = FakeStand(STAND)
     peak_nm = STAND.motor.torque_constant_nm_per_a * STAND.motor.peak_current_a
-    fake.drive.torque_nm = peak_nm if torque_limit_nm is None else torque_limit_nm
+    torque_nm = peak_nm if torque_limit_nm is None else torque_limit_nm
     command = MotorCommand("velocity", Hold(0.0, 3.0), torque_limit_nm=torque_limit_nm)
-    outcome = Runner(
-        fake, STAND, Plan("test", (Step("hold", StepKind.HOLD, motor=command),)), options()
-    ).execute()
+    outcome = one_motor_step(command, torque_nm=torque_nm)
     assert outcome.status == "tripped"
     assert outcome.cause.startswith("motor torque") and outcome.cause.endswith(diagnosis)
-    assert_safe(fake)
 
 
 def test_a_position_error_under_a_torque_limit_is_not_read_as_back_driving() -> None:
     """The motor gives no torque at all: its position error is the loop's, not the load's."""
-    fake = FakeStand(STAND)
-    command = MotorCommand("position", Hold(10.0, 3.0), torque_limit_nm=330.0)
-    plan = Plan("test", (Step("hold", StepKind.HOLD, motor=command),))
-    outcome = Runner(fake, STAND, plan, options()).execute()
+    outcome = one_motor_step(MotorCommand("position", Hold(10.0, 3.0), torque_limit_nm=330.0))
     assert outcome.status == "tripped"
     assert outcome.cause.startswith("motor position error")
     assert "back-driving" not in outcome.cause
-    assert_safe(fake)
 
 
 def test_a_motor_step_limited_to_no_torque_is_refused_and_the_stand_left_safe() -> None:
-    fake = FakeStand(STAND)
-    command = MotorCommand("velocity", Hold(0.0, 1.0), torque_limit_nm=0.0)
-    plan = Plan("test", (Step("hold", StepKind.HOLD, motor=command),))
-    outcome = Runner(fake, STAND, plan, options()).execute()
+    outcome = one_motor_step(MotorCommand("velocity", Hold(0.0, 1.0), torque_limit_nm=0.0))
     assert outcome.status == "aborted"
     assert outcome.cause == "a torque limit of 0 N*m leaves the motor no torque"
+
+
+def one_motor_step(command: MotorCommand, torque_nm: float = 0.0) -> RunOutcome:
+    """One hold step of `command` on a fake stand whose motor reports `torque_nm`, left safe."""
+    fake = FakeStand(STAND)
+    fake.drive.torque_nm = torque_nm
+    plan = Plan("test", (Step("hold", StepKind.HOLD, motor=command),))
+    outcome = Runner(fake, STAND, plan, options()).execute()
     assert_safe(fake)
+    return outcome
 
 
 def test_the_loop_pulses_the_watchdog_relay_four_times_per_drop_out_time() -> None:
