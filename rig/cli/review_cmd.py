@@ -96,22 +96,39 @@ def _list(args: argparse.Namespace) -> int:
     if args.json:
         print_json(listing)
         return 0
-    table = Table(title=f"runs in {args.directory}")
-    for column in ("run", "started (UTC)", "experiment", "backend", "duration", "status", "trips"):
-        table.add_column(column)
-    for run in listing["runs"]:
-        duration = "" if run["duration_s"] is None else f"{run['duration_s']:.1f} s"
-        table.add_row(
-            run["run_id"],
-            run["started_utc"][:19].replace("T", " "),
-            run["experiment"],
-            run["backend"],
-            duration,
-            _status_markup(run["status"]),
-            "" if run["trips"] is None else str(run["trips"]),
-        )
+    table = _runs_table(args.directory, listing, RUN_COLUMNS)
+    runs = listing["runs"]
+    named_by_id = all(run["run_id"].endswith(f"-{run['experiment']}") for run in runs)
+    natural_width = output.measure(table, options=output.options.update_width(10_000)).maximum
+    if natural_width > output.width and named_by_id:
+        # the run id (what `review show` is given) stays whole; it already says both
+        table = _runs_table(args.directory, listing, RUN_COLUMNS[:1] + RUN_COLUMNS[3:])
+        table.caption = "each run id is its start (UTC) and its experiment"
     output.print(table)
     return 0
+
+
+#: The columns of `review list`.
+RUN_COLUMNS = ("run", "started (UTC)", "experiment", "backend", "duration", "status", "trips")
+
+
+def _runs_table(directory: str, listing: dict[str, Any], columns: tuple[str, ...]) -> Table:
+    table = Table(title=f"runs in {directory}")
+    for column in columns:
+        table.add_column(column, no_wrap=column == "run")
+    for run in listing["runs"]:
+        duration = "" if run["duration_s"] is None else f"{run['duration_s']:.1f} s"
+        cells = {
+            "run": run["run_id"],
+            "started (UTC)": run["started_utc"][:19].replace("T", " "),
+            "experiment": run["experiment"],
+            "backend": run["backend"],
+            "duration": duration,
+            "status": _status_markup(run["status"]),
+            "trips": "" if run["trips"] is None else str(run["trips"]),
+        }
+        table.add_row(*(cells[column] for column in columns))
+    return table
 
 
 def _status_markup(status: str) -> str:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import io
 import json
 import os
 import shutil
@@ -375,6 +376,28 @@ def test_output_into_a_pipe_is_neither_wrapped_nor_cut(
     assert json.loads(shown[shown.index("results:") + len("results:") :]) == {"note": note}
     assert main(["review", "list", str(tmp_path)]) == 0
     assert "completed" in capsys.readouterr().out
+
+
+def test_an_80_column_terminal_shows_each_run_id_whole(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The id is what `review show` is given; the columns it repeats give way instead."""
+    from rich.console import Console  # noqa: PLC0415 (only this test renders to a terminal)
+
+    from rig.cli import review_cmd  # noqa: PLC0415
+
+    run_id = "20261212T213651Z-synthetic"
+    write_synthetic_run(tmp_path / f"{run_id}.h5", 0.5, run_id=run_id)
+    terminal = Console(file=io.StringIO(), width=80)
+    monkeypatch.setattr(review_cmd, "output", terminal)
+    assert main(["review", "list", str(tmp_path)]) == 0
+    shown = terminal.file.getvalue()
+    assert run_id in shown and "completed" in shown
+    assert "┃ experiment" not in shown and "start (UTC) and its experiment" in shown
+    wide = Console(file=io.StringIO(), width=200)
+    monkeypatch.setattr(review_cmd, "output", wide)
+    assert main(["review", "list", str(tmp_path)]) == 0
+    assert "┃ experiment" in wide.file.getvalue()
 
 
 def test_nan_samples_are_counted_and_left_out_of_the_statistics(tmp_path: Path) -> None:
