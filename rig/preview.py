@@ -25,9 +25,9 @@ from typing import Any
 import numpy as np
 
 from rig.config import Das16Device, StandConfig, scan_rate_problem, whole_scans_rate_hz
-from rig.sequence import HydraulicCommand, MotorCommand, Plan, Step, StepKind
+from rig.sequence import DEVICE_SETTINGS, HydraulicCommand, MotorCommand, Plan, Step, StepKind
 from rig.units import convert
-from rig.waveforms import JOIN_TOLERANCE, Jump, jumps, peak
+from rig.waveforms import JOIN_TOLERANCE, Hold, Jump, Ramp, jumps, peak
 
 #: Relative margin allowed over a rating before it counts as exceeded (rounding of inputs).
 RATING_TOLERANCE = 1e-6
@@ -159,6 +159,8 @@ def _check_step(step: Step, stand: StandConfig, result: PlanCheck, article: str)
         motor_flow = _check_motor(step, step.motor, stand, add)
         if motor_flow is not None:
             flow = max(flow or 0.0, motor_flow)
+    if step.kind is StepKind.SET_DEVICE:
+        _check_settings(step, stand, add)
     side_load = step.settings.get("side_load_n")
     if side_load is not None:
         limit = stand.transverse_loader.max_side_load_n
@@ -172,6 +174,34 @@ def _check_step(step: Step, stand: StandConfig, result: PlanCheck, article: str)
                 )
             )
     return flow
+
+
+def _check_settings(step: Step, stand: StandConfig, add: Any) -> None:
+    """A set-device step changes only what the runner can change, on channels that exist."""
+    unknown = sorted(set(step.settings) - set(DEVICE_SETTINGS))
+    if unknown:
+        add(
+            Violation(
+                "plan",
+                f"step {step.name!r} sets {', '.join(unknown)}; a set-device step may set"
+                f" {', '.join(key for key in DEVICE_SETTINGS if key != 'parameter')}",
+            )
+        )
+    conditioned = [
+        channel.name
+        for channel in stand.channels.values()
+        if channel.conditioner is not None and channel.conditioner_channel is not None
+    ]
+    for action in ("zero", "shunt_check"):
+        missing = [name for name in step.settings.get(action, ()) if name not in conditioned]
+        if missing:
+            add(
+                Violation(
+                    "plan",
+                    f"step {step.name!r} would {action.replace('_', '-')} {', '.join(missing)},"
+                    f" not on a signal conditioner; conditioned channels: {', '.join(conditioned)}",
+                )
+            )
 
 
 @dataclass
@@ -565,8 +595,8 @@ def _row(index: int, step: Step, flow_m3_s: float | None) -> StepRow:
         command = f"{command}; {motor_text}" if command else motor_text
         peak_text = f"{peak_text}; {motor_peak}" if peak_text else motor_peak
     if step.kind is StepKind.SET_DEVICE:
-        command = ", ".join(
-            f"{key}={value}" for key, value in step.settings.items() if key != "parameter"
+        command = "; ".join(
+            _setting_text(key, value) for key, value in step.settings.items() if key != "parameter"
         )
     if step.kind is StepKind.GATE:
         command = step.prompt
@@ -586,17 +616,21 @@ def _row(index: int, step: Step, flow_m3_s: float | None) -> StepRow:
 
 
 def _describe_hydraulic(command: HydraulicCommand) -> tuple[str, str]:
-    low, high = command.waveform.extremes()
-    kind = type(command.waveform).__name__.lower()
+    waveform = command.waveform
+    low, high = waveform.extremes()
+    show = _lbf if command.mode == "force" else _inches
+    kind = type(waveform).__name__.lower()
+    if isinstance(waveform, Ramp):
+        span = f"{show(waveform.start)} to {show(waveform.end)}"
+    elif isinstance(waveform, Hold):
+        span = f"at {show(waveform.level)}"
+    else:
+        span = f"between {show(low)} and {show(high)}"
     if command.mode == "force":
-        return (
-            f"force {kind} {_lbf(low)}..{_lbf(high)}",
-            f"{_lbf(max(abs(low), abs(high)))}, {_lbf(command.waveform.max_rate())}/s",
-        )
-    return (
-        f"displacement {kind} {convert(low, 'm', 'in'):.3g}..{convert(high, 'm', 'in'):.3g} in",
-        f"{convert(command.waveform.max_rate(), 'm/s', 'in/s'):.3g} in/s",
-    )
+        peak_text = f"{_lbf(max(abs(low), abs(high)))}, {_lbf(waveform.max_rate())}/s"
+    else:
+        peak_text = f"{convert(waveform.max_rate(), 'm/s', 'in/s'):.3g} in/s"
+    return f"{command.mode} {kind} {span}", peak_text
 
 
 def _describe_motor(command: MotorCommand) -> tuple[str, str]:
@@ -612,6 +646,15 @@ def _describe_motor(command: MotorCommand) -> tuple[str, str]:
         f"motor position {kind}",
         f"{convert(command.waveform.max_rate(), 'rad/s', 'rpm'):.4g} rpm",
     )
+
+
+def _setting_text(key: str, value: Any) -> str:
+    """A set-device setting as the table shows it: lists joined, a side load in lbf."""
+    if key == "side_load_n":
+        return f"side load {_lbf(float(value))}"
+    if isinstance(value, list | tuple):
+        return f"{key.replace('_', '-')} {', '.join(str(item) for item in value)}"
+    return f"{key}={value}"
 
 
 def _lbf(force_n: float) -> str:

@@ -276,6 +276,15 @@ def gate(name: str, prompt: str, destructive: bool = False) -> Step:
     return Step(name, StepKind.GATE, prompt=prompt, destructive=destructive)
 
 
+#: What a set-device step may change, and what each setting is.
+DEVICE_SETTINGS = {
+    "side_load_n": "the transverse side load, N",
+    "zero": "channels to auto-zero on their conditioners",
+    "shunt_check": "channels to shunt-calibrate on their conditioners",
+    "parameter": "the experiment parameter a side load came from (for messages)",
+}
+
+
 def set_device(name: str, **settings: Any) -> Step:
     """Change the set-up: side load, zero or shunt-check channels, pump, drive."""
     return Step(name, StepKind.SET_DEVICE, settings=settings)

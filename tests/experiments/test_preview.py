@@ -15,7 +15,16 @@ from rig.cli import main
 from rig.config import load_stand
 from rig.planning import RunRequest, prepare
 from rig.preview import PlanCheck, Violation, check_plan
-from rig.sequence import HydraulicCommand, LevelCrossing, MotorCommand, Plan, Step, StepKind
+from rig.sequence import (
+    HydraulicCommand,
+    LevelCrossing,
+    MotorCommand,
+    Plan,
+    Step,
+    StepKind,
+    preflight,
+    set_device,
+)
 from rig.waveforms import Hold, Ramp, Sequence, Waveform, Window
 
 EXPERIMENTS = [
@@ -289,3 +298,33 @@ def test_a_jump_at_the_end_of_one_window_is_reported_once_in_that_window() -> No
     second = load_step("second", "displacement", Window(source, 1.0, 1.0))
     [(step, message)] = jump_messages(check_steps(first, second).violations)
     assert step == "first" and "from 0 in to 1 in at 1 s into the step" in message
+
+
+def test_a_set_device_step_may_set_only_what_the_runner_can_on_conditioned_channels() -> None:
+    """A misspelt setting or channel is refused by preview, not found after the pre-flight."""
+    check = check_steps(
+        set_device("typo", side_lod_n=100.0),
+        set_device("zero", zero=["thrust_rod", "no_such_channel"]),
+        set_device("shunt", shunt_check=["motor_current"]),
+    )
+    messages = {violation.step: violation.message for violation in check.violations}
+    assert (
+        "sets side_lod_n; a set-device step may set side_load_n, zero, shunt_check"
+        in (messages["typo"])
+    )
+    assert "would zero no_such_channel, not on a signal conditioner" in messages["zero"]
+    assert "thrust_rod" not in messages["zero"].split(";")[0]
+    assert "would shunt-check motor_current" in messages["shunt"]
+    assert check_steps(*preflight(zero=["thrust_rod"], shunt_check=["thrust_rod"])).ok
+
+
+def test_the_step_table_reads_each_command_as_an_operator_would_say_it(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    _, checked = preview(capsys, "transverse")
+    commands = [row["command"] for row in checked["steps"]]
+    assert "zero thrust_rod, thrust_bearing" in commands[0]
+    assert "side load 1000 lbf" in commands
+    assert "force ramp 0 lbf to 30 kip" in commands
+    assert "force hold at 30 kip" in commands
+    assert any(command.startswith("force ramp 30 kip to 0 lbf") for command in commands)
