@@ -21,7 +21,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     list_parser.add_argument("--json", action="store_true", help="print one JSON object")
     list_parser.set_defaults(handler=_list)
     check = subparsers.add_parser("check-config", help="validate a stand config and summarise it")
-    check.add_argument("config", nargs="?", default=DEFAULT_STAND, metavar="STAND.toml")
+    check.add_argument(
+        "config", nargs="?", default=DEFAULT_STAND, metavar="STAND.toml", help=f"({DEFAULT_STAND})"
+    )
     check.add_argument("--json", action="store_true", help="print one JSON object")
     check.set_defaults(handler=_check)
 

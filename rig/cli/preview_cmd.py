@@ -18,7 +18,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add `preview`."""
     preview = subparsers.add_parser("preview", help="expand a plan and check it against the stand")
     add_plan_arguments(preview)
-    preview.add_argument("--config", default=DEFAULT_STAND, metavar="STAND.toml")
+    preview.add_argument(
+        "--config",
+        default=DEFAULT_STAND,
+        metavar="STAND.toml",
+        help=f"stand config ({DEFAULT_STAND})",
+    )
     preview.add_argument(
         "--backend",
         choices=("sim", "hardware"),
@@ -30,7 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments preview and run share."""
-    parser.add_argument("experiment", metavar="EXP")
+    parser.add_argument("experiment", metavar="EXP", help="experiment name (`rig list` shows them)")
     parser.add_argument("--params", metavar="F", help="TOML file of experiment parameters")
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter"

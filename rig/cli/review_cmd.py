@@ -26,34 +26,45 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     actions = review.add_subparsers(dest="review_command", required=True, metavar="ACTION")
 
     listing = actions.add_parser("list", help="a table of the runs in a folder")
-    listing.add_argument("directory", nargs="?", default="runs", metavar="DIR")
+    listing.add_argument(
+        "directory", nargs="?", default="runs", metavar="DIR", help="folder of logs (./runs)"
+    )
     listing.add_argument("--json", action="store_true", help="print one JSON object")
     listing.set_defaults(handler=_list)
 
     show = actions.add_parser("show", help="metadata, steps, events, channel summary, results")
-    show.add_argument("log", metavar="LOG")
+    show.add_argument("log", metavar="LOG", help="a run's .h5 log")
     show.add_argument("--json", action="store_true", help="print one JSON object")
     show.set_defaults(handler=_show)
 
     plot = actions.add_parser("plot", help="a static figure of a log")
-    plot.add_argument("log", metavar="LOG")
+    plot.add_argument("log", metavar="LOG", help="a run's .h5 log")
     _add_selection(plot)
-    plot.add_argument("-o", "--output", required=True, metavar="OUT.png")
+    plot.add_argument(
+        "-o", "--output", required=True, metavar="OUT.png", help="the figure to write"
+    )
     plot.add_argument("--json", action="store_true", help="print what was drawn as JSON")
     plot.set_defaults(handler=_plot)
 
     replay = actions.add_parser("replay", help="a log back into Rerun with its blueprint")
-    replay.add_argument("log", metavar="LOG")
-    replay.add_argument("-o", "--output", metavar="OUT.rrd")
+    replay.add_argument("log", metavar="LOG", help="a run's .h5 log")
+    replay.add_argument(
+        "-o",
+        "--output",
+        metavar="OUT.rrd",
+        help="write a recording instead of (or as well as) viewing",
+    )
     replay.add_argument("--view", action="store_true", help="spawn the Rerun viewer")
     replay.add_argument("--json", action="store_true", help="print the result as JSON")
     replay.set_defaults(handler=_replay)
 
     export = actions.add_parser("export", help="channels and a time window as CSV")
-    export.add_argument("log", metavar="LOG")
-    export.add_argument("--format", required=True, choices=["csv"])
+    export.add_argument("log", metavar="LOG", help="a run's .h5 log")
+    export.add_argument("--format", required=True, choices=["csv"], help="file format")
     _add_selection(export)
-    export.add_argument("-o", "--output", required=True, metavar="OUT.csv")
+    export.add_argument(
+        "-o", "--output", required=True, metavar="OUT.csv", help="the file to write"
+    )
     export.add_argument("--json", action="store_true", help="print the result as JSON")
     export.set_defaults(handler=_export)
 

@@ -6,6 +6,7 @@ import argparse
 
 from rig.cli.common import lazy
 from rig.cli.preview_cmd import add_plan_arguments
+from rig.faults import FAULT_KINDS
 
 DEFAULT_STAND = "configs/stand.toml"
 
@@ -27,14 +28,29 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "run", help="run an experiment on the simulated or real stand"
     )
     add_plan_arguments(run_parser)
-    run_parser.add_argument("--backend", choices=("sim", "hardware"), default="sim")
-    run_parser.add_argument("--config", default=DEFAULT_STAND, metavar="STAND.toml")
+    run_parser.add_argument(
+        "--backend",
+        choices=("sim", "hardware"),
+        default="sim",
+        help="the simulated stand (default) or the real one",
+    )
+    run_parser.add_argument(
+        "--config",
+        default=DEFAULT_STAND,
+        metavar="STAND.toml",
+        help=f"stand config ({DEFAULT_STAND})",
+    )
     run_parser.add_argument("--out", default="runs", metavar="DIR", help="where logs go (./runs)")
     run_parser.add_argument(
         "--seed", type=seed, default=0, help="seed of every simulated noise (0 to 2^32 - 1)"
     )
     run_parser.add_argument(
-        "--fault", action="append", default=[], metavar="KIND@T[:ARGS]", help="inject a fault"
+        "--fault",
+        action="append",
+        default=[],
+        metavar="KIND@T[:ARGS]",
+        help=f"on the simulated stand, a fault at simulated time T s; KIND is one of"
+        f" {', '.join(FAULT_KINDS)}",
     )
     run_parser.add_argument(
         "--realtime", action="store_true", help="pace the simulation by the clock"
@@ -43,6 +59,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run_parser.add_argument("--yes", action="store_true", help="answer operator gates with yes")
     run_parser.set_defaults(handler=lazy("rig.cli.run_handlers", "run"))
     demo = subparsers.add_parser("demo", help="dry-run a representative experiment end to end")
-    demo.add_argument("--out", default="runs", metavar="DIR")
+    demo.add_argument("--out", default="runs", metavar="DIR", help="where logs go (./runs)")
     demo.add_argument("--json", action="store_true", help="print one JSON object")
     demo.set_defaults(handler=lazy("rig.cli.run_handlers", "demo"))
