@@ -65,6 +65,16 @@ def prepare(request: RunRequest) -> Prepared:
     faults = parse_faults(request.faults, stand)
     if faults and request.backend != "sim":
         raise RigInputError("--fault injects faults into the simulated stand only (--backend sim)")
+    check.warnings += [
+        Violation(
+            "fault",
+            f"{fault.text()} is due at {fault.time_s:g} s, but the plan's steps last"
+            f" {plan.duration_s:.3g} s (after a pre-flight and pump start of a second or two):"
+            " it may never fire (the log then says fault-not-fired)",
+        )
+        for fault in faults
+        if fault.time_s > plan.duration_s
+    ]
     if request.backend == "hardware" and not stand.stand.allow_destructive:
         check.violations += [
             Violation(

@@ -34,6 +34,7 @@ from rig.health.tick import DRIVE_NOISE, TickMonitor
 from rig.json_text import to_json
 from rig.live import LiveView
 from rig.planning import Prepared, RunRequest, prepare, refuse_if_unsafe
+from rig.preview import Violation
 from rig.record import ChannelSpec, ClockedGroup, Panel, RunInfo, RunRecorder, append_results
 from rig.record.writer import PARTIAL_SUFFIX
 from rig.runner import CONTROL_COLUMNS, Event, Runner, RunOptions, RunOutcome
@@ -95,10 +96,18 @@ def new_run_id(experiment: str, out_dir: Path) -> str:
 def run(
     request: RunRequest,
     progress: Callable[[float, float, str], None] | None = None,
+    warn: Callable[[Violation], None] | None = None,
 ) -> RunResult:
-    """Run the request end to end; see the module docstring."""
+    """Run the request end to end; see the module docstring.
+
+    `warn` is told each of preview's warnings once the plan is accepted,
+    before anything moves (they are in the log and the result as well).
+    """
     prepared = prepare(request)
     refuse_if_unsafe(prepared, request)
+    if warn is not None:
+        for warning in prepared.check.warnings:
+            warn(warning)
     stand, plan = prepared.stand, prepared.plan
     if not str(request.out_dir).strip():
         raise RigInputError("--out: expected a folder for the logs, got nothing")

@@ -105,15 +105,15 @@ def _print_preview(payload: dict[str, Any]) -> None:
         )
     output.print(table)
     for warning in payload["warnings"]:
-        output.print(f"[bold yellow]warning[/] {escape(_finding(warning))}")
+        output.print(f"[bold yellow]warning[/] {escape(finding_text(warning))}")
     if payload["ok"]:
         output.print("[bold green]ok[/]: every step is within the stand's ratings")
         return
     for violation in payload["violations"]:
-        output.print(f"[bold red]refused[/] {escape(_finding(violation))}")
+        output.print(f"[bold red]refused[/] {escape(finding_text(violation))}")
 
 
-def _finding(finding: dict[str, Any]) -> str:
+def finding_text(finding: dict[str, Any]) -> str:
     """`parameter (step S): message` of a violation or a warning."""
     where = f" (step {finding['step']})" if finding["step"] else ""
     return f"{finding['parameter']}{where}: {finding['message']}"

@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import argparse
 import threading
+from dataclasses import asdict
 
+from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from rig import terminal
 from rig.cli.common import console, output, print_json
-from rig.cli.preview_cmd import request_from
+from rig.cli.preview_cmd import finding_text, request_from
 from rig.demo import run_demo
 from rig.planning import RunRequest
+from rig.preview import Violation
 from rig.session import RunResult, exit_status
 from rig.session import run as run_request
 
@@ -51,9 +54,13 @@ def _run_with_progress(request: RunRequest, quiet: bool) -> RunResult:
                 progress.start()  # only once the run moves: a refused run prints its line alone
             progress.update(task, completed=t_s, total=max(total_s, t_s), description=step)
 
+    def warn(warning: Violation) -> None:
+        if not quiet:
+            console.print(f"[bold yellow]warning[/] {escape(finding_text(asdict(warning)))}")
+
     unregister = terminal.on_prompt(step_aside)
     try:
-        return run_request(request, progress=update)
+        return run_request(request, progress=update, warn=warn)
     finally:
         unregister()
         step_aside()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -49,6 +50,28 @@ def test_a_fault_after_the_run_ended_is_reported_as_never_fired(
     (unfired,) = [event for event in report["events"] if event["kind"] == "fault-not-fired"]
     assert unfired["severity"] == "warning"
     assert "estop@1000 never fired" in unfired["message"]
+
+
+def test_a_fault_due_after_the_plan_is_warned_about_before_the_stand_is_built(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import rig.session  # noqa: PLC0415 (its build_stand is wrapped)
+
+    said_before_building: list[str] = []
+    build_stand = rig.session.build_stand
+
+    def building(*args: Any, **kwargs: Any) -> Any:
+        said_before_building.append(capsys.readouterr().err)
+        return build_stand(*args, **kwargs)
+
+    monkeypatch.setattr(rig.session, "build_stand", building)
+    arguments = ["run", "load_tracking", "--set", "cycles=2", "--yes", "--out", str(tmp_path)]
+    assert main([*arguments, "--fault", "estop@1000"]) == 0
+    [before] = said_before_building
+    assert "warning fault: estop@1000 is due at 1000 s, but the plan's steps last 7 s" in (
+        " ".join(before.split())
+    )
+    assert "fault-not-fired: fault estop@1000 never fired" in capsys.readouterr().out
 
 
 def test_a_run_never_writes_over_a_log_another_run_just_created(
