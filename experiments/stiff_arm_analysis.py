@@ -1,13 +1,8 @@
 """The stiff-arm analysis: stack stiffness, hysteresis loop area, and the Almen–László curve.
 
-The Almen–László law (DIN 2092) gives one disc's force at deflection s:
-
-    F(s) = 4E/(1-ν²) · t⁴/(K1·De²) · (s/t) · [(h0/t - s/t)(h0/t - s/(2t)) + 1]
-
-with K1 = (1/π)·((δ-1)/δ)² / ((δ+1)/(δ-1) - 2/ln δ), δ = De/Di. A stack of
-`in_series` groups of `in_parallel` nested discs deflects in_series·s under
-in_parallel·F, less the friction between nested discs and at the edges,
-which raises the loading branch and lowers the unloading one. Deflection is
+The stack's frictionless curve is the Almen–László law (rig.disk_springs).
+Friction between nested discs and at the edges raises the loading branch
+and lowers the unloading one, so a cycle encloses a loop. Deflection is
 the nut carriage's travel (Temposonics) from the preload point, less the
 frame's own give (load over frame stiffness). The loss ratio is the mean loop
 area over the work of loading, ½(F_peak + F_preload)·peak deflection; below
@@ -17,6 +12,7 @@ area over the work of loading, ½(F_peak + F_preload)·peak deflection; below
 from __future__ import annotations
 
 import math
+from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
@@ -25,37 +21,17 @@ import numpy as np
 from experiments.common import IN_M, LBF_N
 from experiments.logdata import LogData
 from rig.config import StandConfig, StiffArm
+from rig.disk_springs import stack_force_n
 from rig.params import ParameterSet
 
 #: Loss ratio below which the loop is noise: sensor noise alone encloses some area.
 HYSTERESIS_MIN_LOSS = 0.01
 #: The verdict of a run that ended before its load cycles did; the loops are its whole cycles.
 INCOMPLETE = "incomplete: the load cycles did not finish"
-
-
-def disc_force_n(deflection_m: np.ndarray, arm: StiffArm) -> np.ndarray:
-    """Almen–László force of one disc at `deflection_m`."""
-    t, h0 = arm.thickness_m, arm.cone_height_m
-    ratio = arm.outer_diameter_m / arm.inner_diameter_m
-    k1 = (
-        (1 / math.pi)
-        * ((ratio - 1) / ratio) ** 2
-        / ((ratio + 1) / (ratio - 1) - 2 / math.log(ratio))
-    )
-    stiffness = (
-        4
-        * arm.youngs_modulus_pa
-        / (1 - arm.poisson_ratio**2)
-        * t**4
-        / (k1 * arm.outer_diameter_m**2)
-    )
-    s = np.asarray(deflection_m, float) / t
-    return stiffness * s * ((h0 / t - s) * (h0 / t - s / 2) + 1)
-
-
-def stack_force_n(deflection_m: np.ndarray, arm: StiffArm) -> np.ndarray:
-    """Frictionless force of the whole stack at its total deflection."""
-    return arm.in_parallel * disc_force_n(np.asarray(deflection_m) / arm.in_series, arm)
+#: Fraction of a period a recorded loop may fall short by and still count as a whole cycle.
+LOOP_SAMPLES_SHORT = 0.02
+#: Fraction of the commanded peak force the cycles must reach for their loops to be the test's.
+PEAK_REACHED = 0.95
 
 
 def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[str, Any]:
@@ -70,7 +46,7 @@ def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[st
         t0, t1 = data.span(cycles_row)
         _, force = data.series("thrust_rod", t0, t1)
         _, position = data.series("axial_position", t0, t1)
-        period_samples = max(2, round(data.rate_hz("thrust_rod") / params["frequency"]))
+        period_samples = data.rate_hz("thrust_rod") / params["frequency"]
         settle_force = data.step_series("thrust_rod", "settle")[1]
         settle_position = data.step_series("axial_position", "settle")[1]
     if force.size < 2:  # the run ended as the load cycles began
@@ -80,12 +56,11 @@ def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[st
         float(np.mean(settle_position[-50:])) if settle_position.size else float(position[0])
     )
     deflection = (position - preload_position) - (force - preload_force) * frame_in_per_lbf
-    loops = [
-        _loop_area(
-            deflection[start : start + period_samples], force[start : start + period_samples]
-        )
-        for start in range(0, force.size - period_samples + 1, period_samples)
-    ]
+    # Periods of a whole but not integral number of samples (the pacer's rate is rarely
+    # round): each loop starts at its own rounded sample, and the last may be a sample short.
+    whole_loops = int(force.size / period_samples + LOOP_SAMPLES_SHORT)
+    starts = [min(force.size, round(index * period_samples)) for index in range(whole_loops + 1)]
+    loops = [_loop_area(deflection[start:end], force[start:end]) for start, end in pairwise(starts)]
     rising = np.gradient(force) > 0
     slope, _intercept = (
         np.polyfit(deflection[rising], force[rising], 1)
@@ -116,14 +91,22 @@ def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[st
         else math.nan,
         "loading_above_law": bool(np.mean(error[rising]) > 0) if rising.any() else None,
         "unloading_below_law": bool(np.mean(error[~rising]) < 0) if (~rising).any() else None,
-        "verdict": _verdict(completed, loss_ratio),
+        "commanded_peak_force_lbf": params["peak_force"] / LBF_N,
+        "verdict": _verdict(completed, loss_ratio, float(np.max(force)), params["peak_force"]),
     }
 
 
-def _verdict(completed: bool, loss_ratio: float) -> str:
+def _verdict(completed: bool, loss_ratio: float, peak_lbf: float, commanded_n: float) -> str:
     if not completed:
         return INCOMPLETE
-    return "hysteresis shown" if loss_ratio > HYSTERESIS_MIN_LOSS else "no hysteresis measured"
+    found = "hysteresis shown" if loss_ratio > HYSTERESIS_MIN_LOSS else "no hysteresis measured"
+    commanded_lbf = commanded_n / LBF_N
+    if peak_lbf < PEAK_REACHED * commanded_lbf:
+        return (
+            f"{found}, but short of the test load: the cycles reached {peak_lbf / 1e3:.1f} kip"
+            f" of the {commanded_lbf / 1e3:.1f} kip commanded (too fast for the valve's flow?)"
+        )
+    return found
 
 
 def _law_curve(deflection_in: np.ndarray, preload_lbf: float, arm: StiffArm) -> np.ndarray:

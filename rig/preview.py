@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from rig.config import Das16Device, StandConfig, scan_rate_problem, whole_scans_rate_hz
+from rig.disk_springs import stack_compliance_m_per_n
 from rig.sequence import DEVICE_SETTINGS, HydraulicCommand, MotorCommand, Plan, Step, StepKind
 from rig.units import convert
 from rig.waveforms import JOIN_TOLERANCE, Hold, Jump, Ramp, jumps, peak
@@ -151,9 +152,9 @@ def _check_step(step: Step, stand: StandConfig, result: PlanCheck, article: str)
         flow = _check_hydraulic(
             step, step.hydraulic, step.cylinder, stand, add, result.warnings.append
         )
-        if step.hydraulic.mode == "force" and article == "screw":
+        if step.hydraulic.mode == "force":
             flow = _check_force_flow(
-                step, step.hydraulic, step.cylinder, stand, result.warnings.append
+                step, step.hydraulic, step.cylinder, stand, article, result.warnings.append
             )
     if step.motor is not None:
         motor_flow = _check_motor(step, step.motor, stand, add)
@@ -382,11 +383,13 @@ def _check_hydraulic(
 
 
 def force_command_flow(
-    waveform: Any, cylinder_name: str, stand: StandConfig
+    waveform: Any, cylinder_name: str, stand: StandConfig, article: str = "screw"
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Force, flow asked of the valve, and flow the valve can pass, over a force command.
 
-    The force path (rod, screw and frame in series, compliance C) gives way by
+    The force path (rod, article and frame in series, compliance C: the
+    article is the screw, or the stiff arm's disk-spring stack with the
+    compliance of its Almen–László curve at the load) gives way by
     F C, and the oil in the loaded chamber (volume V at mid-stroke, bulk
     modulus beta) compresses by V p / beta, so following dF/dt takes
     Q = |dF/dt| (A C + V / (beta A)) through the valve. A valve rated Q_r at a
@@ -410,21 +413,28 @@ def force_command_flow(
         t_s = np.linspace(0.0, duration_s, samples)
         force_n = np.asarray(waveform.value(t_s), dtype=float)
         rate_n_per_s = np.gradient(force_n, t_s) if duration_s > 0 else np.zeros_like(force_n)
-    demand_m3_s, capacity_m3_s = _valve_flows(force_n, rate_n_per_s, cylinder_name, stand)
+    demand_m3_s, capacity_m3_s = _valve_flows(force_n, rate_n_per_s, cylinder_name, stand, article)
     return force_n, demand_m3_s, capacity_m3_s
 
 
 def _valve_flows(
-    force_n: np.ndarray, rate_n_per_s: np.ndarray, cylinder_name: str, stand: StandConfig
+    force_n: np.ndarray,
+    rate_n_per_s: np.ndarray,
+    cylinder_name: str,
+    stand: StandConfig,
+    article: str,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Flow asked of the valve and flow it can pass at each (force, rate): see above."""
     cylinder = stand.cylinders[cylinder_name]
     train = stand.load_train
     hydraulics = stand.hydraulics
+    article_m_per_n = (
+        stack_compliance_m_per_n(force_n, stand.stiff_arm)
+        if article == "stiff_arm"
+        else 1 / train.screw_stiffness_n_per_m
+    )
     compliance_m_per_n = (
-        1 / train.rod_stiffness_n_per_m
-        + 1 / train.screw_stiffness_n_per_m
-        + 1 / train.frame_stiffness_n_per_m
+        1 / train.rod_stiffness_n_per_m + article_m_per_n + 1 / train.frame_stiffness_n_per_m
     )
     area_m2 = np.where(force_n >= 0, cylinder.cap_area_m2, cylinder.annulus_area_m2)
     oil_m3 = area_m2 * cylinder.stroke_m / 2 + cylinder.dead_volume_m3
@@ -448,10 +458,11 @@ def _check_force_flow(
     command: HydraulicCommand,
     cylinder_name: str,
     stand: StandConfig,
+    article: str,
     warn: Any,
 ) -> float:
     """Peak flow a force command asks for; a warning where the valve cannot pass it."""
-    force_n, demand, capacity = force_command_flow(command.waveform, cylinder_name, stand)
+    force_n, demand, capacity = force_command_flow(command.waveform, cylinder_name, stand, article)
     with np.errstate(divide="ignore", invalid="ignore"):
         share = np.where(demand > 0, demand / capacity, 0.0)
     worst = int(np.argmax(share))

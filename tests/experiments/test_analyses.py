@@ -300,14 +300,19 @@ class DiskStack:
 
 
 def stiff_arm_log(
-    tmp_path: Path, friction: float, tripped_after_cycles: float | None = None
+    tmp_path: Path,
+    friction: float,
+    tripped_after_cycles: float | None = None,
+    overrides: tuple[str, ...] = (),
+    reached: float = 1.0,
 ) -> tuple[Path, DiskStack, ParameterSet]:
     """A stiff-arm run of the default plan on a stack with friction factor `friction`.
 
-    With `tripped_after_cycles` the run trips that many load cycles in.
+    With `tripped_after_cycles` the run trips that many load cycles in; the
+    rod's force is `reached` times the command's.
     """
     experiment = stiff_arm.EXPERIMENT
-    params = parameters(experiment)
+    params = parameters(experiment, overrides)
     stand_config = stand()
     plan = experiment.plan(params, stand_config)
     spans = lay_out(plan)
@@ -316,7 +321,11 @@ def stiff_arm_log(
         ended_s = spans[-1].t_start_s + tripped_after_cycles / params["frequency"]
         spans[-1] = replace(spans[-1], t_end_s=ended_s)
     stack = DiskStack(friction)
-    rod_lbf = hydraulic_command(plan, spans, LBF_PER_N)
+    command_lbf = hydraulic_command(plan, spans, LBF_PER_N)
+
+    def rod_lbf(t_s: np.ndarray) -> np.ndarray:
+        return reached * command_lbf(t_s)
+
     frame_in_per_lbf = 1 / (stand_config.load_train.frame_stiffness_n_per_m * IN_M * LBF_PER_N)
 
     def carriage_in(t_s: np.ndarray) -> np.ndarray:
@@ -402,6 +411,26 @@ def test_stiff_arm_tripped_mid_cycles_keeps_its_whole_loops_and_says_incomplete(
     preload_lbf, peak_lbf = params["preload"] * LBF_PER_N, params["peak_force"] * LBF_PER_N
     assert loops[1] == pytest.approx(stack.steady_loop_area_in_lbf(preload_lbf, peak_lbf), rel=0.02)
     assert results["verdict"] == "incomplete: the load cycles did not finish"
+
+
+def test_stiff_arm_counts_every_cycle_when_a_period_is_not_a_whole_number_of_samples(
+    tmp_path: Path,
+) -> None:
+    """0.27 Hz at 1 kHz is 3703.7 samples a cycle: rounded up, five of them overrun the step."""
+    log, _, params = stiff_arm_log(tmp_path, 0.05, overrides=("frequency=0.27 Hz",))
+    results = stiff_arm.EXPERIMENT.analyze(log, params, stand())
+    assert len(results["hysteresis_loop_area_in_lbf"]) == params["cycles"]
+    assert results["verdict"] == "hysteresis shown"
+
+
+def test_stiff_arm_cycles_short_of_their_peak_say_so(tmp_path: Path) -> None:
+    log, _, params = stiff_arm_log(tmp_path, 0.05, reached=0.9)
+    results = stiff_arm.EXPERIMENT.analyze(log, params, stand())
+    assert results["commanded_peak_force_lbf"] == pytest.approx(80e3)
+    assert results["verdict"] == (
+        "hysteresis shown, but short of the test load: the cycles reached 72.1 kip of the"
+        " 80.0 kip commanded (too fast for the valve's flow?)"
+    )
 
 
 def first_loop_area_in_lbf(stack: DiskStack, preload_lbf: float, peak_lbf: float) -> float:

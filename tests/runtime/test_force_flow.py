@@ -12,10 +12,12 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rig.cli import main
 from rig.config import load_stand
+from rig.disk_springs import stack_compliance_m_per_n
 from rig.preview import force_command_flow
 from rig.units import convert
 from rig.waveforms import Ramp, Sine
@@ -94,3 +96,46 @@ def test_a_command_too_long_to_sample_is_bounded_never_under_reported() -> None:
     _, bound_demand, bound_capacity = force_command_flow(endless, "large", STAND)
     assert bound_demand.size == 1
     assert (bound_demand / bound_capacity).max() >= (demand / capacity).max()
+
+
+def stiff_arm_stack_lbf_per_in() -> float:
+    """DIN 2093 A 200 (t 12 mm, h0 4.2 mm), 2 in parallel, 8 in series, each disc at 0.75 h0.
+
+    The catalogue's 183 kN at s = 0.75 h0 fixes the law's scale; its slope there
+    follows from F ∝ u((a - u)(a - u/2) + 1), u = s/t, a = h0/t, without it.
+    The stack then carries 2 x 183 kN (82.3 kip).
+    """
+    thickness_m, cone_m = 0.012, 0.0042
+    a, u = cone_m / thickness_m, 0.75 * cone_m / thickness_m
+    shape = u * ((a - u) * (a - u / 2) + 1)
+    slope = (a - u) * (a - u / 2) + 1 - u * (a - u / 2) - u * (a - u) / 2
+    disc_n_per_m = 183e3 * slope / shape / thickness_m
+    return disc_n_per_m * 2 / 8 / LBF_N * 0.0254
+
+
+def test_the_stiff_arm_gives_by_the_slope_of_its_disk_spring_law() -> None:
+    compliance_m_per_n = stack_compliance_m_per_n(np.array([2 * 183e3]), STAND.stiff_arm)
+    stack_lbf_per_in = 1 / float(compliance_m_per_n[0]) / LBF_N * 0.0254
+    assert stack_lbf_per_in == pytest.approx(stiff_arm_stack_lbf_per_in(), rel=0.01)
+
+
+def test_a_fast_stiff_arm_cycle_is_warned_about_and_the_default_is_not(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """2 to 80 kip triangles at 2 Hz: 312 kip/s, against rod, stack and frame in series."""
+    assert main(["preview", "stiff_arm", "--set", "frequency=2 Hz", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    [warning] = report["warnings"]
+    assert warning["step"] == "load cycles" and "fall short" in warning["message"]
+    cycles = next(row for row in report["steps"] if row["name"] == "load cycles")
+    compliance_in_per_lbf = 1 / 9e6 + 1 / stiff_arm_stack_lbf_per_in() + 1 / 2e6
+    oil_in3 = CAP_AREA_IN2 * 1.0 + 10.0
+    rate_lbf_s = (80_000 - 2_000) / 0.25
+    in3_per_s = rate_lbf_s * (
+        CAP_AREA_IN2 * compliance_in_per_lbf + oil_in3 / (200_000.0 * CAP_AREA_IN2)
+    )
+    assert cycles["flow_gal_min"] == pytest.approx(
+        in3_per_s * 60 / CUBIC_INCHES_PER_GALLON, rel=0.01
+    )
+    assert main(["preview", "stiff_arm", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["warnings"] == []
