@@ -160,6 +160,8 @@ def _check_step(step: Step, stand: StandConfig, result: PlanCheck, article: str)
         motor_flow = _check_motor(step, step.motor, stand, add)
         if motor_flow is not None:
             flow = max(flow or 0.0, motor_flow)
+    if article == "screw":
+        _check_holding_torque(step, stand, add, result.warnings.append)
     if step.kind is StepKind.SET_DEVICE:
         _check_settings(step, stand, add)
     side_load = step.settings.get("side_load_n")
@@ -175,6 +177,61 @@ def _check_step(step: Step, stand: StandConfig, result: PlanCheck, article: str)
                 )
             )
     return flow
+
+
+def _check_holding_torque(step: Step, stand: StandConfig, add: Any, warn: Any) -> None:
+    """The motor's torque against the axial load the step puts on the nut.
+
+    Holding a load F on a screw of lead L takes F L / 2π at rest (no
+    friction counted on its side) and F L / (2π η) to move the nut against
+    it. At the stall detector's fraction of the torque limit that is a trip,
+    not a test; above the rated torque the motor draws more than its rated
+    current for as long as the step lasts. A step that limits the motor's
+    torque means the load to back-drive it, and is left alone.
+    """
+    hydraulic, motor = step.hydraulic, step.motor
+    if (
+        hydraulic is None
+        or motor is None
+        or hydraulic.mode != "force"
+        or not hydraulic.absolute
+        or motor.mode == "torque"
+        or motor.torque_limit_nm is not None
+    ):
+        return
+    low, high = hydraulic.waveform.extremes()
+    load_n = max(abs(low), abs(high))
+    moves = peak(motor.waveform) > 0 if motor.mode == "velocity" else motor.waveform.max_rate() > 0
+    efficiency = stand.screw.efficiency_driving if moves else 1.0
+    needed_nm = load_n * stand.screw.lead_m / (2 * math.pi * efficiency) / stand.gear.ratio
+    how = f"F L / (2π · {efficiency:g})" if moves else "F L / 2π"
+    what = f"{'moving' if moves else 'holding'} the nut against {_lbf(load_n)}"
+    torque_constant = stand.motor.torque_constant_nm_per_a
+    peak_nm = torque_constant * stand.motor.peak_current_a
+    stall = stand.safety.stall
+    trips_nm = stall.torque_fraction * peak_nm
+    rated_nm = torque_constant * stand.motor.rated_current_a
+    parameter = hydraulic.parameter or step.name
+    if needed_nm >= trips_nm:
+        add(
+            Violation(
+                parameter,
+                f"{what} on the screw's {_inches(stand.screw.lead_m)} lead takes"
+                f" {needed_nm:.0f} N*m of the motor ({how}); its stall detector trips at"
+                f" {trips_nm:.0f} N*m ({stall.torque_fraction:.0%} of its {peak_nm:.0f} N*m"
+                " peak)",
+            )
+        )
+    elif needed_nm > rated_nm * (1 + RATING_TOLERANCE):
+        warn(
+            Violation(
+                parameter,
+                f"{what} takes {needed_nm:.0f} N*m of the motor ({how}), above its rated"
+                f" {rated_nm:.0f} N*m: it draws {needed_nm / torque_constant:.0f} A against a"
+                f" rated {stand.motor.rated_current_a:.0f} A for up to"
+                f" {step.planned_duration_s:.3g} s",
+            )
+        )
 
 
 def _check_settings(step: Step, stand: StandConfig, add: Any) -> None:

@@ -359,7 +359,8 @@ class Runner:
             stall.duration_s,
             stall.action,
             "x its limit",
-            "the motor has stalled at its torque limit (jammed screw, binding nut?)",
+            "the motor has stalled at its torque limit"
+            " (jammed screw, binding nut, or more load than it can hold?)",
         )
         self._torque_limit_nm = stand.motor.torque_constant_nm_per_a * stand.motor.peak_current_a
         self._motor_may_yield = False

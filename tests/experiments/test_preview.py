@@ -328,3 +328,27 @@ def test_the_step_table_reads_each_command_as_an_operator_would_say_it(
     assert "force ramp 0 lbf to 30 kip" in commands
     assert "force hold at 30 kip" in commands
     assert any(command.startswith("force ramp 30 kip to 0 lbf") for command in commands)
+
+
+def test_a_load_the_motor_cannot_hold_is_refused_and_one_above_its_rating_warned_about(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """Holding F on the 0.5 in lead takes F L / 2π: 80 kip is 719 N*m, 45 kip 405 N*m.
+
+    The stall detector trips at 95 % of 3.0 N*m/A x 250 A = 712 N*m; the rating
+    is 3.0 N*m/A x 110 A = 330 N*m.
+    """
+    large = ["--set", "cylinder=large"]
+    status, refused = preview(capsys, "load_tracking", *large, "--set", "mean_force=75 kip")
+    assert status == 2 and not refused["ok"]
+    [violation] = refused["violations"]
+    assert violation["parameter"] == "amplitude" and violation["step"] == "sine"
+    assert "holding the nut against 80 kip on the screw's 0.5 in lead takes 719 N*m" in (
+        violation["message"]
+    )
+    assert "stall detector trips at 712 N*m" in violation["message"]
+    status, warned = preview(capsys, "load_tracking", *large, "--set", "mean_force=45 kip")
+    assert status == 0
+    hold = next(w for w in warned["warnings"] if w["step"] == "hold")
+    assert "holding the nut against 45 kip takes 405 N*m" in hold["message"]
+    assert "draws 135 A against a rated 110 A" in hold["message"]

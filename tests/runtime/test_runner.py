@@ -667,7 +667,11 @@ def test_a_drive_that_stops_by_itself_trips_and_is_watched_to_rest_before_it_is_
 @pytest.mark.parametrize(
     ("torque_limit_nm", "diagnosis"),
     [
-        (None, "the motor has stalled at its torque limit (jammed screw, binding nut?)"),
+        (
+            None,
+            "the motor has stalled at its torque limit"
+            " (jammed screw, binding nut, or more load than it can hold?)",
+        ),
         (330.0, "the load is back-driving the screw past the 330 N*m the plan limits the motor to"),
     ],
 )
