@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from rich.markup import escape
 from rich.table import Table
 
 from rig import registry
@@ -29,19 +30,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _list(args: argparse.Namespace) -> int:
-    experiments = registry.discover()
-    rows = [
-        {"name": name, "summary": getattr(experiment, "summary", "")}
-        for name, experiment in experiments.items()
-    ]
+    listed = registry.listing()
     if args.json:
+        rows = [
+            {"name": item.name, "summary": item.summary}
+            | ({} if item.error is None else {"error": item.error})
+            for item in listed
+        ]
         print_json({"experiments": rows})
         return 0
     table = Table(title="Experiments")
     table.add_column("name", style="bold")
     table.add_column("summary")
-    for row in rows:
-        table.add_row(row["name"], row["summary"])
+    for item in listed:
+        summary = item.summary if item.error is None else f"[red]{escape(item.error)}[/]"
+        table.add_row(item.name, summary)
     output.print(table)
     return 0
 

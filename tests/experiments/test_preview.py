@@ -343,8 +343,9 @@ def test_a_load_the_motor_cannot_hold_is_refused_and_one_above_its_rating_warned
     assert status == 2 and not refused["ok"]
     [violation] = refused["violations"]
     assert violation["parameter"] == "amplitude" and violation["step"] == "sine"
-    assert "holding the nut against 80 kip on the screw's 0.5 in lead takes 719 N*m" in (
-        violation["message"]
+    assert (
+        "holding the nut against 80 kip on the screw's 0.5 in lead takes 719 N*m"
+        in (violation["message"])
     )
     assert "stall detector trips at 712 N*m" in violation["message"]
     status, warned = preview(capsys, "load_tracking", *large, "--set", "mean_force=45 kip")
