@@ -9,8 +9,10 @@ hardware; `rig run` also refuses gates nobody can answer.
 from __future__ import annotations
 
 import sys
+import traceback
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from rig import registry
@@ -57,11 +59,26 @@ def prepare(request: RunRequest) -> Prepared:
     experiment = registry.find(request.experiment)
     stand = load_stand(request.config_path)
     params = resolve(experiment.parameters, request.params_file, request.overrides)
-    plan = experiment.plan(params, stand)
+    # its own checks first: a parameter set they refuse may be one its plan cannot be built from
+    own_violations = _experiment_checks(request.experiment, experiment, params, stand)
+    try:
+        plan = experiment.plan(params, stand)
+    except RigInputError:
+        raise
+    except Exception as exc:
+        if own_violations:
+            raise RigInputError(refusal_text(own_violations)) from exc
+        raise RigInputError(
+            f"experiment {request.experiment!r} could not build its plan from these"
+            f" parameters: {_failure(exc)}"
+        ) from exc
+    if not isinstance(plan, Plan):
+        raise RigInputError(
+            f"experiment {request.experiment!r} built {type(plan).__name__}, expected a Plan"
+        )
     scan_rate_hz = plan.scan_rate_hz or stand.acquisition.scan_rate_hz
     check = check_plan(plan, stand, scan_rate_hz)
-    for violation in experiment.validate(params, stand):
-        check.violations.append(violation)
+    check.violations += own_violations
     faults = parse_faults(request.faults, stand)
     if faults and request.backend != "sim":
         raise RigInputError("--fault injects faults into the simulated stand only (--backend sim)")
@@ -87,6 +104,40 @@ def prepare(request: RunRequest) -> Prepared:
             if step.destructive
         ]
     return Prepared(experiment, params, stand, plan, check, faults, scan_rate_hz)
+
+
+def _experiment_checks(
+    name: str, experiment: Any, params: ParameterSet, stand: StandConfig
+) -> list[Violation]:
+    """The experiment's own reasons to refuse; a failing or malformed check is refused itself."""
+    try:
+        found = experiment.validate(params, stand)
+    except RigInputError:
+        raise
+    except Exception as exc:
+        raise RigInputError(f"experiment {name!r}: its checks failed: {_failure(exc)}") from exc
+    if not isinstance(found, list | tuple) or not all(
+        isinstance(getattr(item, "parameter", None), str)
+        and isinstance(getattr(item, "message", None), str)
+        for item in found
+    ):
+        raise RigInputError(
+            f"experiment {name!r}: its checks returned {found!r:.80}, expected a list of"
+            " Violation(parameter, message)"
+        )
+    return [Violation(item.parameter, item.message, getattr(item, "step", None)) for item in found]
+
+
+def _failure(exc: Exception) -> str:
+    """An exception in experiment code, with the line of that code it came from: one line."""
+    rig_package = Path(__file__).resolve().parent
+    frames = [
+        frame
+        for frame in traceback.extract_tb(exc.__traceback__)
+        if not Path(frame.filename).resolve().is_relative_to(rig_package)
+    ]
+    where = f" ({Path(frames[-1].filename).name}:{frames[-1].lineno})" if frames else ""
+    return f"{type(exc).__name__}: {exc}{where}"
 
 
 def refuse_if_unsafe(prepared: Prepared, request: RunRequest) -> None:

@@ -8,9 +8,13 @@ from typing import Any
 
 import pytest
 
+from experiments import load_tracking
+from experiments.common import ExperimentDefinition, no_violations
 from rig import registry
 from rig.cli import main
 from rig.errors import RigInputError
+from rig.params import Parameter
+from rig.preview import Violation
 
 BROKEN = EntryPoint("broken", "lab.nothere:EXPERIMENT", registry.ENTRY_POINT_GROUP)
 
@@ -46,3 +50,55 @@ def test_the_other_experiments_still_preview_and_the_broken_one_is_refused(
         registry.find("broken")
     assert main(["preview", "broken"]) == 2
     assert "cannot be loaded: ModuleNotFoundError" in capsys.readouterr().err
+
+
+def _lab_experiment(monkeypatch: pytest.MonkeyPatch, **parts: Any) -> None:
+    """A lab's experiment, as `rig preview lab` and `rig run lab` find it."""
+    definition = ExperimentDefinition(
+        name="lab",
+        summary="a lab's own test",
+        parameters=(Parameter("levels", "quantity_list", "10 kip,20 kip", "levels", unit="N"),),
+        build_plan=parts.get("build_plan", load_tracking.EXPERIMENT.build_plan),
+        analysis=load_tracking.EXPERIMENT.analysis,
+        checks=parts.get("checks", no_violations),
+    )
+    monkeypatch.setattr(registry, "find", lambda name: definition)
+
+
+def test_a_plan_that_cannot_be_built_is_refused_in_one_line_naming_where(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    def build_plan(params: Any, stand: Any) -> Any:
+        return params["amplitud"]
+
+    _lab_experiment(monkeypatch, build_plan=build_plan)
+    assert main(["preview", "lab", "--json"]) == 2
+    shown = capsys.readouterr()
+    [line] = shown.err.splitlines()
+    assert "experiment 'lab' could not build its plan from these parameters: KeyError" in line
+    assert "test_registry.py:" in line
+    assert json.loads(shown.out)["ok"] is False
+
+
+def test_checks_that_return_something_else_than_violations_are_refused(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _lab_experiment(monkeypatch, checks=lambda params, stand: ["text"])
+    assert main(["preview", "lab"]) == 2
+    assert "its checks returned ['text'], expected a list of Violation" in capsys.readouterr().err
+
+
+def test_a_parameter_set_the_checks_refuse_is_refused_before_a_plan_it_breaks(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    def build_plan(params: Any, stand: Any) -> Any:
+        return 1 / (len(params["levels"]) - 1)
+
+    def checks(params: Any, stand: Any) -> list[Violation]:
+        if len(params["levels"]) < 2:
+            return [Violation("levels", "needs two levels or more")]
+        return []
+
+    _lab_experiment(monkeypatch, build_plan=build_plan, checks=checks)
+    assert main(["preview", "lab", "--set", "levels=10 kip"]) == 2
+    assert "parameter 'levels': needs two levels or more" in capsys.readouterr().err
