@@ -286,7 +286,7 @@ DEVICE_SETTINGS = {
 
 
 def set_device(name: str, **settings: Any) -> Step:
-    """Change the set-up: side load, zero or shunt-check channels, pump, drive."""
+    """Change the set-up: the side load, or zero or shunt-check channels (DEVICE_SETTINGS)."""
     return Step(name, StepKind.SET_DEVICE, settings=settings)
 
 
