@@ -893,8 +893,12 @@ def load_stand(path: str | Path) -> StandConfig:
     return parse_stand(text, str(path))
 
 
-def parse_stand(text: str, source: str = "<memory>") -> StandConfig:
-    """Validate stand config `text`; `source` names it in messages and anchors relative paths."""
+def parse_stand(text: str, source: str = "<memory>", with_files: bool = True) -> StandConfig:
+    """Validate stand config `text`; `source` names it in messages and anchors relative paths.
+
+    `with_files` false leaves out the checks that files it names exist: a
+    config recorded in a log is read where its EDS files may not be.
+    """
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -904,7 +908,7 @@ def parse_stand(text: str, source: str = "<memory>") -> StandConfig:
         config = StandConfig.model_validate({**prepared, "source": source, "text": text})
     except ValidationError as exc:
         raise ConfigError(_format_validation_error(source, exc, prepared)) from None
-    _check_consistency(config)
+    _check_consistency(config, with_files)
     return config
 
 
@@ -1132,16 +1136,16 @@ def scan_rate_problem(clock_hz: float, scan_rate_hz: float, scanned: int) -> str
     return None
 
 
-def _check_consistency(config: StandConfig) -> None:
+def _check_consistency(config: StandConfig, with_files: bool) -> None:
     """Checks across sections: references, shared inputs, ranges, rates, ratings."""
-    problems = _consistency_problems(config)
+    problems = _consistency_problems(config, with_files)
     if problems:
         path, message = problems[0]
         more = f" (and {len(problems) - 1} more problem(s))" if len(problems) > 1 else ""
         raise ConfigError(f"{config.source}: {path}: {message}{more}")
 
 
-def _consistency_problems(config: StandConfig) -> list[tuple[str, str]]:
+def _consistency_problems(config: StandConfig, with_files: bool) -> list[tuple[str, str]]:
     problems: list[tuple[str, str]] = []
 
     def add(path: str, message: str) -> None:
@@ -1170,7 +1174,7 @@ def _consistency_problems(config: StandConfig) -> list[tuple[str, str]]:
         add("hydraulics.pump.pressure_switch", "must be below the relief pressure")
     if config.hydraulics.accumulator.precharge_pa >= pump.relief_pressure_pa:
         add("hydraulics.accumulator.precharge", "must be below the pump's relief pressure")
-    _check_devices(config, add)
+    _check_devices(config, add, with_files)
     _check_channels(config, add)
     _check_outputs_and_digital(config, add)
     for gains_name in config.control:
@@ -1188,7 +1192,7 @@ def _consistency_problems(config: StandConfig) -> list[tuple[str, str]]:
     return problems
 
 
-def _check_devices(config: StandConfig, add: Callable[[str, str], None]) -> None:
+def _check_devices(config: StandConfig, add: Callable[[str, str], None], with_files: bool) -> None:
     addresses: dict[int, str] = {}
     for name, device in config.devices.items():
         allowed = _TRANSPORT_KINDS[device.kind]
@@ -1207,7 +1211,7 @@ def _check_devices(config: StandConfig, add: Callable[[str, str], None]) -> None
             addresses[device.base_address] = name
         if isinstance(device, Cia402Device):
             eds = (config.base_dir / device.eds).resolve()
-            if not eds.is_file():
+            if with_files and not eds.is_file():
                 add(f"devices.{name}.eds", f"no EDS file at {eds}")
             if device.controller_node_id == device.node_id:
                 add(

@@ -164,16 +164,24 @@ def resolve(
     parameters: Sequence[Parameter],
     params_file: str | Path | None = None,
     overrides: Sequence[str] = (),
+    recorded: tuple[str, str] | None = None,
 ) -> ParameterSet:
-    """Defaults, then the file, then each `KEY=VALUE` override; every value converted."""
+    """Defaults, then the file, then each `KEY=VALUE` override; every value converted.
+
+    `recorded` is (where, TOML text) of parameters as a log recorded them
+    (`ParameterSet.to_toml`), read in the file's place.
+    """
     declared = {parameter.name: parameter for parameter in parameters}
     given: dict[str, Any] = {name: parameter.default for name, parameter in declared.items()}
     origins: dict[str, str] = dict.fromkeys(declared, "default")
     if params_file is not None:
-        for name, value in _read_params_file(Path(params_file)).items():
-            _require_known(name, declared, str(params_file))
+        recorded = (str(params_file), _read_text(Path(params_file)))
+    if recorded is not None:
+        origin, text = recorded
+        for name, value in _params_table(text, origin).items():
+            _require_known(name, declared, origin)
             given[name] = value
-            origins[name] = str(params_file)
+            origins[name] = origin
     for override in overrides:
         name, _, text = override.partition("=")
         name = name.strip()
@@ -200,16 +208,21 @@ def _override_value(text: str) -> Any:
         return text.strip("'\"")
 
 
-def _read_params_file(path: Path) -> dict[str, Any]:
+def _read_text(path: Path) -> str:
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        return path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise RigInputError(f"{path}: no such parameter file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise RigInputError(f"{path}: TOML syntax error: {exc}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise RigInputError(f"{path}: cannot be read: {exc}") from None
+
+
+def _params_table(text: str, origin: str) -> dict[str, Any]:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise RigInputError(f"{origin}: TOML syntax error: {exc}") from None
     table = data.get("params", data)
     if not isinstance(table, dict) or (set(data) - {"params"} and "params" in data):
-        raise RigInputError(f"{path}: expected parameters at top level or in a [params] table")
+        raise RigInputError(f"{origin}: expected parameters at top level or in a [params] table")
     return table

@@ -58,6 +58,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     replay.add_argument("--json", action="store_true", help="print the result as JSON")
     replay.set_defaults(handler=_replay)
 
+    analyze = actions.add_parser(
+        "analyze",
+        help="run the experiment's analysis again on a log, with its recorded parameters",
+    )
+    analyze.add_argument("log", metavar="LOG", help="a run's .h5 log (left as it is)")
+    analyze.add_argument(
+        "-o", "--output", metavar="OUT.json", help="also write the results to this JSON file"
+    )
+    analyze.add_argument("--json", action="store_true", help="print the result as JSON")
+    analyze.set_defaults(handler=_analyze)
+
     export = actions.add_parser("export", help="channels and a time window as CSV")
     export.add_argument("log", metavar="LOG", help="a run's .h5 log")
     export.add_argument("--format", required=True, choices=["csv"], help="file format")
@@ -284,3 +295,24 @@ def _export(args: argparse.Namespace) -> int:
     else:
         output.print(f"wrote {exported['rows']} rows to {exported['path']}")
     return 0
+
+
+def _analyze(args: argparse.Namespace) -> int:
+    from rig.review import analyze_log  # noqa: PLC0415 (see module docstring)
+
+    out = None if args.output is None else output_path(args.output, ".json", args.log)
+    analysed = analyze_log(args.log, out)
+    if args.json:
+        print_json(analysed)
+    else:
+        output.print(f"{analysed['run_id']}: {analysed['experiment']} analysed again")
+        output.print(to_json(analysed["results"], indent=2), markup=False)
+        differs = analysed["differs_from_recorded"]
+        output.print(
+            "differs from the recorded results in: " + ", ".join(differs)
+            if differs
+            else "the same as the recorded results"
+        )
+        if out is not None:
+            output.print(f"wrote {out}")
+    return 1 if analysed["analysis_error"] else 0

@@ -1,4 +1,4 @@
-"""Offline review of rig logs: list, show, plot, replay, export.
+"""Offline review of rig logs: list, show, plot, replay, export, analyze.
 
 Each function opens the log read-only, reads only what it needs (the summary
 pyramid for statistics and envelopes) and raises `RigInputError` for a file
@@ -12,6 +12,7 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from rig.review.analyze import analyze_log
     from rig.review.export import export_csv
     from rig.review.logfile import INCOMPLETE, RunLog, SeriesInfo, open_log
     from rig.review.plot import plot_log
@@ -20,6 +21,7 @@ if TYPE_CHECKING:
     from rig.review.stats import RangeStats, envelope, range_stats
 
 _HOMES = {
+    "analyze_log": "rig.review.analyze",
     "INCOMPLETE": "rig.review.logfile",
     "RunLog": "rig.review.logfile",
     "SeriesInfo": "rig.review.logfile",
@@ -39,6 +41,7 @@ __all__ = [
     "RangeStats",
     "RunLog",
     "SeriesInfo",
+    "analyze_log",
     "envelope",
     "export_csv",
     "list_runs",
