@@ -15,7 +15,7 @@ from typing import Any
 from rig.cli.common import console, print_json
 from rig.planning import RunRequest
 from rig.review import plot_log
-from rig.session import RunResult, exit_status, run
+from rig.session import RunResult, run
 
 #: The shortened campaign: two low levels, the startup transient, the design shock.
 DEMO_OVERRIDES = (
@@ -36,7 +36,7 @@ def run_demo(out_dir: str, as_json: bool = False, progress: Any = None) -> int:
         print_json({**result.as_json(), "plot": str(plot_path)})
     else:
         _print(result, plot_path)
-    return exit_status(result.status)
+    return result.exit_status()
 
 
 def _print(result: RunResult, plot_path: Path) -> None:

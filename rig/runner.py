@@ -86,7 +86,12 @@ UNLOADED_FRACTION = 0.005
 
 
 class Sink(Protocol):
-    """Where tick data goes off the tick: the recorder, the live view."""
+    """Where tick data goes off the tick: the recorder, the live view.
+
+    A sink whose `essential` attribute is false (the live view) that fails to
+    take a block is dropped with a warning; the run goes on. Any other sink
+    failing ends the run: its samples would be lost.
+    """
 
     def append(self, group: str, values: np.ndarray, raw: np.ndarray | None = None) -> None: ...
 
@@ -234,6 +239,8 @@ class RunOutcome:
     late_ticks: int
     achieved_scan_rate_hz: float
     tick_lateness: LatenessSummary | None = None
+    #: False when the safe-state procedure could not confirm every stage (see the `safe` event).
+    safe_confirmed: bool = True
 
 
 class _StopRunError(Exception):
@@ -415,8 +422,12 @@ class Runner:
         self._drive = _idle_reading()
         self._current_step: StepRecord | None = None
         self._interrupts = 0
-        self._terminate = False
+        #: Why the run was told to end (a signal), or None.
+        self._terminate: str | None = None
         self._hold_reason: str | None = None
+        self._safe_confirmed = True
+        #: True while an operator prompt is open: nothing may open another over it.
+        self._asking = False
         self._lock = threading.Lock()
         self._control_rows: list[np.ndarray] = []
         self._drive_rows: list[np.ndarray] = []
@@ -495,10 +506,10 @@ class Runner:
         with self._lock:
             self._interrupts += 1
 
-    def terminate(self) -> None:
-        """SIGTERM: make the stand safe and end."""
+    def terminate(self, why: str = "terminated (SIGTERM)") -> None:
+        """SIGTERM (or the terminal closing): make the stand safe and end; `why` is logged."""
         with self._lock:
-            self._terminate = True
+            self._terminate = why
 
     def execute(self) -> RunOutcome:
         """Run the whole plan; always ends with the stand safe."""
@@ -538,9 +549,13 @@ class Runner:
             lost_device=lost_device,
             lost_silent=lost_silent,
         )
-        lateness = self._lateness.summary() if self._lateness is not None else None
-        if lateness is not None:
-            self._event("info", "timing", "runner", lateness.text())
+        lateness = None
+        try:
+            lateness = self._lateness.summary() if self._lateness is not None else None
+            if lateness is not None:
+                self._event("info", "timing", "runner", lateness.text())
+        except Exception as exc:  # the stand is safe: a figure that fails only goes unreported
+            self._event("warning", "timing", "runner", f"tick lateness not summarised: {exc}")
         self._final_handoff()
         return RunOutcome(
             status=status,
@@ -552,6 +567,7 @@ class Runner:
             late_ticks=self._watchdog.late_ticks_total,
             achieved_scan_rate_hz=self._scan_rate_hz,
             tick_lateness=lateness,
+            safe_confirmed=self._safe_confirmed,
         )
 
     def _final_handoff(self) -> None:
@@ -585,6 +601,7 @@ class Runner:
         for index, step in enumerate(self.plan.preflight):
             self._run_step(-1 - index, step)
         self._check_safety_chain(require_pressure=False)
+        self._poll_requests()  # a Ctrl-C during the pre-flight stops here, before the pump
         self.io.set_lines(pump_run=True, unload_valve=False, beacon=True)
         self._settle(0.1)
         self.io.set_lines(pump_run=True, unload_valve=True, beacon=True)
@@ -1171,11 +1188,16 @@ class Runner:
         with self._lock:
             interrupts, terminate = self._interrupts, self._terminate
         if terminate:
-            raise _StopRunError("aborted", "terminated (SIGTERM)", False, "abort")
+            raise _StopRunError("aborted", terminate, False, "abort")
         if interrupts >= 2:
             raise _StopRunError("aborted", "interrupted twice (Ctrl-C)", False, "abort")
-        if self.machine.state is not RunState.RUNNING or self._calls_beside:
-            return  # a hold asks the operator: not while a call beside the loop may be asking
+        if interrupts == 1 and not self._armed:
+            # nothing is loaded yet, so there is nothing to hold: the pump is never started
+            raise _StopRunError(
+                "aborted", "interrupted (Ctrl-C) before the stand was armed", False, "abort"
+            )
+        if self.machine.state is not RunState.RUNNING or self._calls_beside or self._asking:
+            return  # a hold asks the operator: not over a prompt, nor beside a call that asks
         if interrupts == 1:
             self._hold("held by Ctrl-C", scripted_resume=True)
         elif self._hold_reason is not None:
@@ -1356,8 +1378,8 @@ class Runner:
             values, raw = np.vstack(self._analog_values), np.vstack(self._analog_raw)
             self._analog_values.clear()
             self._analog_raw.clear()
-            for sink in self.sinks:
-                sink.append("analog", values, raw)
+            for sink in list(self.sinks):
+                self._append_to(sink, "analog", values, raw)
         for group, rows in (
             ("control", self._control_rows),
             ("drive", self._drive_rows),
@@ -1365,9 +1387,26 @@ class Runner:
         ):
             if rows:
                 block = np.vstack(rows)
-                for sink in self.sinks:
-                    sink.append(group, block)
+                for sink in list(self.sinks):
+                    self._append_to(sink, group, block)
                 rows.clear()
+
+    def _append_to(
+        self, sink: Sink, group: str, values: np.ndarray, raw: np.ndarray | None = None
+    ) -> None:
+        """Hand a block to one sink; a sink that is not essential and fails is dropped."""
+        try:
+            sink.append(group, values, raw)
+        except Exception as exc:
+            if getattr(sink, "essential", True):
+                raise
+            self.sinks.remove(sink)
+            self._event(
+                "warning",
+                "live-view",
+                "runner",
+                f"the live view stopped ({type(exc).__name__}: {exc}); the log has the whole run",
+            )
 
     def _assess_health(self, monitor: Monitor) -> np.ndarray:
         """Run the monitor over the ticks gathered since the last hand-off, one row per tick.
@@ -1463,19 +1502,50 @@ class Runner:
                 result.append(False)
             answered.set()
 
+        with self._lock:
+            interrupts_before = self._interrupts
         threading.Thread(target=ask, name="rig-operator-prompt", daemon=True).start()
         self.io.pace_realtime(True)
+        self._asking = True
         try:
             while not answered.is_set():
                 with self._lock:
-                    if self._terminate or self._interrupts >= 2:
-                        break
+                    cut_short = self._terminate is not None or self._interrupts > interrupts_before
+                if cut_short or (not force_prompt and self._hold_reason is not None):
+                    self._end_unanswered(interrupts_before)
                 self._tick(control=True)
         finally:
+            self._asking = False
             self.io.pace_realtime(False)
         if self.progress is not None and self._current_step is not None:
             self.progress(self.time_s, self._current_step.name)  # a display that stepped aside
         return bool(result and result[0])
+
+    def _end_unanswered(self, interrupts_before: int) -> None:
+        """A prompt cut short: by a signal, a Ctrl-C, or a hold limit met while a gate asks.
+
+        The question is left unanswered rather than taken as a no, so the log
+        says what ended the run; nothing else may read the terminal after it
+        (the prompt's reader may still be waiting on it).
+        """
+        with self._lock:
+            terminate, interrupts = self._terminate, self._interrupts
+        if terminate is not None:
+            raise _StopRunError(
+                "aborted", f"{terminate} while the operator was asked", False, "abort"
+            )
+        if interrupts >= 2:
+            raise _StopRunError("aborted", "interrupted twice (Ctrl-C)", False, "abort")
+        if interrupts > interrupts_before:
+            raise _StopRunError(
+                "aborted", "interrupted (Ctrl-C) while the operator was asked", False, "abort"
+            )
+        raise _StopRunError(
+            "aborted",
+            f"held on a limit ({self._hold_reason}) while the operator was asked",
+            False,
+            "hold",
+        )
 
     # --- the safe state -----------------------------------------------------------------------
 
@@ -1529,14 +1599,28 @@ class Runner:
                 "pump unloaded at the second try", unload_pump, done, unconfirmed
             ):
                 unconfirmed.pop()
+            if unconfirmed and unconfirmed[-1].startswith("pump unloaded") and self._pulse_period_s:
+                # the relay in series with the pump's coils drops once the loop stops pulsing it
+                self._pulse_period_s = None
+                self._event(
+                    "error",
+                    "safing",
+                    "runner",
+                    "controller_ok no longer pulsed: its watchdog relay drops the pump and the"
+                    " unload valve",
+                )
             self._stage("drive disabled", self._stop_drive, done, unconfirmed)
             self._stage("supply vented", self._wait_vented, done, unconfirmed)
         except Exception as exc:
             unconfirmed.append(f"the safe-state procedure itself ({exc})")
         finally:
             self._direct_safe_actions(beacon=tripped)
-        self._log_emergencies()  # those the drive sent while it was stopped and disabled
+        try:
+            self._log_emergencies()  # those the drive sent while it was stopped and disabled
+        except Exception as exc:
+            unconfirmed.append(f"the drive's emergency messages ({exc})")
         self._safe_time_s = self.stand_time_s - start
+        self._safe_confirmed = not unconfirmed
         if self.machine.can("tripped") and tripped:
             self.machine.fire("tripped")
         elif self.machine.can("done"):
@@ -1591,9 +1675,15 @@ class Runner:
             "runner",
             f"{why}: valve to null and pump unloaded at once; waiting on the interlock lines",
         )
-        self.io.set_valve_current(0.0)
         self._valve_current_a = 0.0
-        self.io.set_lines(unload_valve=False, pump_run=False)
+        for output, write in (
+            ("valve to null", lambda: self.io.set_valve_current(0.0)),
+            ("pump unloaded", lambda: self.io.set_lines(unload_valve=False, pump_run=False)),
+        ):
+            try:
+                write()
+            except Exception as exc:  # the procedure's direct actions try once more at its end
+                self._event("error", "safing", "runner", f"not confirmed, {output}: {exc}")
 
     def _within_safe_state_time(self) -> Iterator[int]:
         """0, 1, 2, … until the safe-state time has passed on the stand's clock.

@@ -61,6 +61,20 @@ class RunResult:
     analysis_error: str | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
+    @property
+    def safe_confirmed(self) -> bool:
+        """False when the safe-state procedure could not confirm every stage."""
+        return self.outcome is None or self.outcome.safe_confirmed
+
+    def exit_status(self) -> int:
+        """0 for a completed run whose analysis ran and whose stand was confirmed safe, else 1.
+
+        A stand not confirmed safe (its `safe` event names the stage) is never 0, even
+        when the plan completed: someone must go and look before anyone nears the article.
+        """
+        completed = exit_status(self.status) == 0
+        return 0 if completed and self.analysis_error is None and self.safe_confirmed else 1
+
     def as_json(self) -> dict[str, Any]:
         """The JSON contract of `rig run --json`."""
         return {
@@ -108,7 +122,7 @@ def run(
     if warn is not None:
         for warning in prepared.check.warnings:
             warn(warning)
-    stand, plan = prepared.stand, prepared.plan
+    stand = prepared.stand
     if not str(request.out_dir).strip():
         raise RigInputError("--out: expected a folder for the logs, got nothing")
     out_dir = Path(request.out_dir)
@@ -127,111 +141,67 @@ def run(
             faults=prepared.faults,
             realtime=request.realtime,
         )
-    except (OSError, RigInputError) as exc:
-        if created:
-            out_dir.rmdir()
+    except Exception as exc:
+        _remove_folders(created)
         if isinstance(exc, RigInputError):
             raise
+        if isinstance(exc, OSError):
+            raise RigInputError(
+                f"--backend {request.backend}: cannot open the stand's devices ({exc})"
+            ) from None
         raise RigInputError(
-            f"--backend {request.backend}: cannot open the stand's devices ({exc})"
-        ) from None
-    try:
-        options = RunOptions(
-            backend=request.backend,
-            scan_rate_hz=prepared.scan_rate_hz,
-            control_rate_hz=stand.acquisition.control_rate_hz,
-            can_cycle_rate_hz=stand.acquisition.can_cycle_rate_hz,
-            late_tick_threshold=stand.acquisition.late_tick_threshold,
-            yes=request.yes,
-            paced=request.realtime or request.backend == "hardware",
-        )
-        total_s = plan.duration_s
-
-        def step_progress(t_s: float, step: str) -> None:
-            if progress is not None:
-                progress(t_s, total_s, step)
-
-        runner = Runner(io, stand, plan, options, progress=step_progress)
-        achieved_hz = runner.configure_acquisition()
-        # on the tick rate the pacer achieves (999.001 Hz for 1 kHz asked), as the log is
-        monitor = health_monitor(stand, runner.control_rate_hz)
-        runner.monitor = monitor
-        groups = _groups(runner, stand, achieved_hz, monitor)
-        panels = [Panel(title, list(series)) for title, series in prepared.experiment.panels()]
-        while True:
-            run_id = new_run_id(prepared.experiment.name, out_dir)
-            log_path, rrd_path = out_dir / f"{run_id}.h5", out_dir / f"{run_id}.rrd"
-            info = RunInfo(
-                run_id=run_id,
-                experiment=prepared.experiment.name,
-                backend=request.backend,
-                seed=request.seed,
-                software_version=__version__,
-                stand=stand.stand.name,
-                operator=os.environ.get("USER", ""),
-                stand_toml=stand.text,
-                params_toml=prepared.params.to_toml(),
-                panels=panels,
-            )
-            try:
-                recorder = RunRecorder(log_path, info, groups)
-                break
-            except FileExistsError:
-                continue  # another run took the name between the check and the create
-            except OSError as exc:
-                raise RigInputError(f"--out {out_dir}: cannot create the log ({exc})") from None
-        live: LiveView | None = None
+            f"{stand.source}: the {request.backend} stand cannot be built from it"
+            f" ({type(exc).__name__}: {exc})"
+        ) from exc
+    with contextlib.ExitStack() as ending:
         try:
-            live = _live_view(rrd_path, run_id, groups, panels, request.view)
-            # What the runner said while the acquisition was set up came before the log.
-            for event in runner.events:
-                recorder.event(*astuple(event))
-            runner.sinks.extend([recorder, live])
-            runner.cycle_sink = recorder
-            before_the_run = [
-                Event(0.0, "warning", "preview", warning.step or "plan", warning.message)
-                for warning in prepared.check.warnings
-            ] + [
-                Event(
-                    0.0,
-                    "info",
-                    "fault-scheduled",
-                    "sim",
-                    f"fault {fault.text()} scheduled for {fault.time_s:g} s",
-                )
-                for fault in prepared.faults
-            ]
-            for event in before_the_run:
-                recorder.event(*astuple(event))
-            with _signals_to(runner), _quiet_interpreter(options.paced):
-                outcome = runner.execute()
-        except BaseException:
-            # the stand is safe (the runner safes it before anything leaves it); close what
-            # was opened so that the log says the run was aborted, then let it go on
-            _close_outputs(recorder, live, "aborted")
-            raise
-        for fault in prepared.faults:
-            if fault.time_s > outcome.sim_time_s:
-                unfired = Event(
-                    outcome.sim_time_s,
-                    "warning",
-                    "fault-not-fired",
-                    "sim",
-                    f"fault {fault.text()} never fired: the run ended at"
-                    f" {outcome.sim_time_s:.3f} s",
-                )
-                outcome.events.append(unfired)
-                recorder.event(*astuple(unfired))
-        outcome.events[:0] = before_the_run
-        recording_error = _close_outputs(recorder, live, outcome.status, outcome.events)
-    finally:
-        io.close()
-    if recording_error is None:
-        results, analysis_error = _analyze(prepared, log_path, outcome)
-        results, analysis_error = _store_results(log_path, results, analysis_error, outcome)
-    else:
-        analysis_error = f"not analysed: {recording_error}"
-        results = {"analysis_error": analysis_error, "run_status": outcome.status}
+            runner, groups = _set_up(io, request, prepared, progress)
+        except Exception as exc:  # nothing has moved: the stand config cannot be run
+            io.close()
+            _remove_folders(created)
+            if isinstance(exc, RigInputError):
+                raise
+            raise RigInputError(
+                f"{stand.source}: the run cannot be set up from it ({type(exc).__name__}: {exc})"
+            ) from exc
+        signals = ending.enter_context(_signals_to(runner))
+        try:
+            run_id, log_path, rrd_path, recorder = _new_log(out_dir, request, prepared, groups)
+            live: LiveView | None = None
+            try:
+                live = _live_view(rrd_path, run_id, groups, _panels(prepared), request.view)
+                outcome, before_the_run = _execute(runner, recorder, live, prepared)
+            except BaseException:
+                # the stand is safe (the runner safes it before anything leaves it); close
+                # what was opened so that the log says the run was aborted, then go on
+                _close_outputs(recorder, live, "aborted")
+                raise
+            signals.phase = "closing"  # the stand is safe: a signal now waits for the log
+            for fault in prepared.faults:
+                if fault.time_s > outcome.sim_time_s:
+                    unfired = Event(
+                        outcome.sim_time_s,
+                        "warning",
+                        "fault-not-fired",
+                        "sim",
+                        f"fault {fault.text()} never fired: the run ended at"
+                        f" {outcome.sim_time_s:.3f} s",
+                    )
+                    outcome.events.append(unfired)
+                    recorder.event(*astuple(unfired))
+            outcome.events[:0] = before_the_run
+            recording_error = _close_outputs(recorder, live, outcome.status, outcome.events)
+        finally:
+            io.close()
+        signals.phase = "analysis"  # from here a signal ends the analysis, not the run
+        if signals.late is not None:
+            recording_error = recording_error or f"{signals.late} as the log was being closed"
+        if recording_error is None:
+            results, analysis_error = _analyze(prepared, log_path, outcome)
+            results, analysis_error = _store_results(log_path, results, analysis_error, outcome)
+        else:
+            analysis_error = f"not analysed: {recording_error}"
+            results = {"analysis_error": analysis_error, "run_status": outcome.status}
     return RunResult(
         run_id=run_id,
         experiment=prepared.experiment.name,
@@ -251,21 +221,125 @@ def run(
             "tick_lateness": (
                 outcome.tick_lateness.as_json() if outcome.tick_lateness is not None else None
             ),
-            "scan_rate_hz": achieved_hz,
+            "scan_rate_hz": outcome.achieved_scan_rate_hz,
+            "safe_confirmed": outcome.safe_confirmed,
         },
     )
 
 
-def _writable_folder(out_dir: Path) -> bool:
-    """Make sure the logs can be written into `out_dir` (refused otherwise); True if made here."""
-    created = not out_dir.exists()
+def _set_up(
+    io: Any,
+    request: RunRequest,
+    prepared: Prepared,
+    progress: Callable[[float, float, str], None] | None,
+) -> tuple[Runner, list[ClockedGroup]]:
+    """The runner on the built stand, its acquisition configured, and the log's groups."""
+    stand, plan = prepared.stand, prepared.plan
+    options = RunOptions(
+        backend=request.backend,
+        scan_rate_hz=prepared.scan_rate_hz,
+        control_rate_hz=stand.acquisition.control_rate_hz,
+        can_cycle_rate_hz=stand.acquisition.can_cycle_rate_hz,
+        late_tick_threshold=stand.acquisition.late_tick_threshold,
+        yes=request.yes,
+        paced=request.realtime or request.backend == "hardware",
+    )
+    total_s = plan.duration_s
+
+    def step_progress(t_s: float, step: str) -> None:
+        if progress is not None:
+            progress(t_s, total_s, step)
+
+    runner = Runner(io, stand, plan, options, progress=step_progress)
+    achieved_hz = runner.configure_acquisition()
+    # on the tick rate the pacer achieves (999.001 Hz for 1 kHz asked), as the log is
+    monitor = health_monitor(stand, runner.control_rate_hz)
+    runner.monitor = monitor
+    return runner, _groups(runner, stand, achieved_hz, monitor)
+
+
+def _new_log(
+    out_dir: Path, request: RunRequest, prepared: Prepared, groups: list[ClockedGroup]
+) -> tuple[str, Path, Path, RunRecorder]:
+    """A run id no other run has taken, and the recorder of its log."""
+    panels = _panels(prepared)
+    while True:
+        run_id = new_run_id(prepared.experiment.name, out_dir)
+        log_path, rrd_path = out_dir / f"{run_id}.h5", out_dir / f"{run_id}.rrd"
+        info = RunInfo(
+            run_id=run_id,
+            experiment=prepared.experiment.name,
+            backend=request.backend,
+            seed=request.seed,
+            software_version=__version__,
+            stand=prepared.stand.stand.name,
+            operator=os.environ.get("USER", ""),
+            stand_toml=prepared.stand.text,
+            params_toml=prepared.params.to_toml(),
+            panels=panels,
+        )
+        try:
+            return run_id, log_path, rrd_path, RunRecorder(log_path, info, groups)
+        except FileExistsError:
+            continue  # another run took the name between the check and the create
+        except OSError as exc:
+            raise RigInputError(f"--out {out_dir}: cannot create the log ({exc})") from None
+
+
+def _panels(prepared: Prepared) -> list[Panel]:
+    return [Panel(title, list(series)) for title, series in prepared.experiment.panels()]
+
+
+def _execute(
+    runner: Runner, recorder: RunRecorder, live: LiveView, prepared: Prepared
+) -> tuple[RunOutcome, list[Event]]:
+    """What came before the run logged, then the runner's whole run."""
+    # What the runner said while the acquisition was set up came before the log.
+    for event in runner.events:
+        recorder.event(*astuple(event))
+    runner.sinks.extend([recorder, live])
+    runner.cycle_sink = recorder
+    before_the_run = [
+        Event(0.0, "warning", "preview", warning.step or "plan", warning.message)
+        for warning in prepared.check.warnings
+    ] + [
+        Event(
+            0.0,
+            "info",
+            "fault-scheduled",
+            "sim",
+            f"fault {fault.text()} scheduled for {fault.time_s:g} s",
+        )
+        for fault in prepared.faults
+    ]
+    for event in before_the_run:
+        recorder.event(*astuple(event))
+    with _quiet_interpreter(runner.options.paced):
+        return runner.execute(), before_the_run
+
+
+def _writable_folder(out_dir: Path) -> list[Path]:
+    """Make sure the logs can be written into `out_dir` (refused otherwise).
+
+    Returns the folders made here, innermost first, for a run refused before
+    its log is created to remove again.
+    """
+    created = [folder for folder in (out_dir, *out_dir.parents) if not folder.exists()]
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryFile(dir=out_dir):
             pass
     except OSError as exc:
+        _remove_folders(created)
         raise RigInputError(f"--out {out_dir}: cannot write logs there ({exc})") from None
     return created
+
+
+def _remove_folders(created: list[Path]) -> None:
+    """Remove the folders a refused run made, innermost first, if they are still empty."""
+    for folder in created:
+        with contextlib.suppress(OSError):
+            folder.rmdir()
 
 
 def _close_outputs(
@@ -311,7 +385,7 @@ def _analyze(
         results = dict(prepared.experiment.analyze(log_path, prepared.params, prepared.stand))
     except (Exception, KeyboardInterrupt) as exc:
         message = (
-            "interrupted (Ctrl-C)"
+            str(exc) or "interrupted (Ctrl-C)"
             if isinstance(exc, KeyboardInterrupt)
             else f"{type(exc).__name__}: {exc}"
         )
@@ -463,23 +537,57 @@ def _quiet_interpreter(paced: bool) -> Iterator[None]:
         gc.unfreeze()
 
 
+#: The signals that end a run, and how the log says so. SIGHUP is the terminal (or the
+#: SSH session) closing under the run.
+ENDING_SIGNALS = {
+    "SIGTERM": "terminated (SIGTERM)",
+    "SIGHUP": "terminated (SIGHUP: the terminal closed)",
+    "SIGQUIT": "terminated (SIGQUIT)",
+}
+
+
+class _Signals:
+    """Where a signal goes as a run moves on.
+
+    While the runner runs (`phase` "run"), Ctrl-C holds (twice aborts) and
+    the ending signals abort: each ends with the stand safe. Once the stand
+    is safe and the log is being closed ("closing"), a signal is noted and
+    the log closed whole; the analysis is then left out. During the analysis
+    ("analysis") a signal ends the analysis only.
+    """
+
+    def __init__(self, runner: Runner) -> None:
+        self.runner = runner
+        self.phase = "run"
+        self.late: str | None = None
+
+    def __call__(self, signum: int, frame: Any) -> None:
+        name = signal.Signals(signum).name
+        why = ENDING_SIGNALS.get(name, "interrupted (Ctrl-C)")
+        if self.phase == "run":
+            if signum == signal.SIGINT:
+                self.runner.interrupt()
+            else:
+                self.runner.terminate(why)
+        elif self.phase == "closing":
+            self.late = self.late or why
+        else:
+            raise KeyboardInterrupt(why)
+
+
 @contextmanager
-def _signals_to(runner: Runner) -> Iterator[None]:
-    """Ctrl-C holds (twice aborts), SIGTERM aborts; both end with the stand safe."""
-
-    def on_interrupt(signum: int, frame: Any) -> None:
-        runner.interrupt()
-
-    def on_terminate(signum: int, frame: Any) -> None:
-        runner.terminate()
-
-    previous_int = signal.signal(signal.SIGINT, on_interrupt)
-    previous_term = signal.signal(signal.SIGTERM, on_terminate)
+def _signals_to(runner: Runner) -> Iterator[_Signals]:
+    """The run's signal handling (see `_Signals`), the earlier handlers restored after."""
+    handler = _Signals(runner)
+    handled = [signal.SIGINT] + [
+        getattr(signal, name) for name in ENDING_SIGNALS if hasattr(signal, name)
+    ]
+    previous = {signum: signal.signal(signum, handler) for signum in handled}
     try:
-        yield
+        yield handler
     finally:
-        signal.signal(signal.SIGINT, previous_int)
-        signal.signal(signal.SIGTERM, previous_term)
+        for signum, earlier in previous.items():
+            signal.signal(signum, earlier)
 
 
 def exit_status(status: str) -> int:

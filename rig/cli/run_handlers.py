@@ -15,7 +15,7 @@ from rig.cli.preview_cmd import finding_text, request_from
 from rig.demo import run_demo
 from rig.planning import RunRequest
 from rig.preview import Violation
-from rig.session import RunResult, exit_status
+from rig.session import RunResult
 from rig.session import run as run_request
 
 
@@ -25,7 +25,7 @@ def run(args: argparse.Namespace) -> int:
         print_json(result.as_json())
     else:
         _print_result(result)
-    return exit_status(result.status) if result.analysis_error is None else 1
+    return result.exit_status()
 
 
 def _run_with_progress(request: RunRequest, quiet: bool) -> RunResult:
@@ -77,6 +77,11 @@ def _print_result(result: RunResult) -> None:
             output.print(f"  {event.t_s:9.3f} s  {event.severity:7}  {event.kind}: {event.message}")
     output.print(f"  log: {result.log}")
     output.print(f"  live view: {result.rrd}")
+    if not result.safe_confirmed:
+        output.print(
+            "[bold red]safe state not confirmed[/]: see the `safe` event; check the stand"
+            " before anyone goes near the article"
+        )
     if result.analysis_error:
         output.print(f"[red]analysis failed[/]: {result.analysis_error}")
     verdict = result.results.get("verdict")

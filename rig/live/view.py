@@ -100,6 +100,9 @@ class LiveView:
     replaying a log, never for the tick.
     """
 
+    #: A run goes on without its view: the log has every sample (see rig.runner.Sink).
+    essential = False
+
     def __init__(
         self,
         rrd_path: str | Path | None,

@@ -448,23 +448,31 @@ def test_a_drive_disable_that_fails_once_is_tried_again() -> None:
     assert disables["n"] == 2 and not fake.drive.enabled
 
 
+class FailingSink:
+    """A sink whose appends raise `error` (and its events too, with `events_fail`)."""
+
+    def __init__(self, error: Exception, essential: bool, events_fail: bool = False) -> None:
+        self.error, self.essential, self.events_fail = error, essential, events_fail
+
+    def append(self, *args: object) -> None:
+        raise self.error
+
+    def event(self, *args: object) -> None:
+        if self.events_fail:
+            raise self.error
+
+    def step_started(self, *args: object) -> None:
+        pass
+
+    def step_finished(self, *args: object) -> None:
+        pass
+
+
 def test_a_log_that_fails_does_not_keep_the_stand_from_its_safe_state() -> None:
-    class BrokenLog:
-        def append(self, *args: object) -> None:
-            raise OSError(28, "No space left on device")
-
-        def event(self, *args: object) -> None:
-            raise OSError(28, "No space left on device")
-
-        def step_started(self, *args: object) -> None:
-            pass
-
-        def step_finished(self, *args: object) -> None:
-            pass
-
     fake = FakeStand(STAND)
     runner = Runner(fake, STAND, ramp_hold_plan(), options())
-    runner.sinks.append(BrokenLog())  # type: ignore[arg-type]
+    disk_full = OSError(28, "No space left on device")
+    runner.sinks.append(FailingSink(disk_full, essential=True, events_fail=True))
     outcome = runner.execute()
     assert outcome.status != "completed"
     assert any(event.kind == "recording" for event in outcome.events)
@@ -888,3 +896,141 @@ def test_ctrl_c_during_an_operator_call_beside_the_loop_holds_only_once_it_is_an
     assert fake.operator.asked and "Ctrl-C" in fake.operator.asked[0], "the hold came after"
     assert outcome.status == "aborted"
     assert_safe(fake)
+
+
+def an_operator_who_does_not_answer(fake: FakeStand) -> threading.Event:
+    """Prompts stay open until the returned event is set (then they answer yes)."""
+    release = threading.Event()
+    asked = fake.operator.asked
+
+    def confirm(prompt: str) -> bool:
+        asked.append(prompt)
+        release.wait(timeout=30)
+        return True
+
+    fake.operator.confirm = confirm  # type: ignore[method-assign]
+    return release
+
+
+def once_asked(fake: FakeStand, act: Callable[[], None]) -> None:
+    """Call `act` at the first block read after a prompt has opened."""
+    original = fake.read_block
+    done = {"yet": False}
+
+    def read_block():  # type: ignore[no-untyped-def]
+        if fake.operator.asked and not done["yet"]:
+            done["yet"] = True
+            act()
+        return original()
+
+    fake.read_block = read_block  # type: ignore[method-assign]
+
+
+@pytest.mark.parametrize(
+    ("signal_name", "cause"),
+    [
+        ("interrupt", "interrupted (Ctrl-C) while the operator was asked"),
+        ("terminate", "terminated (SIGTERM) while the operator was asked"),
+    ],
+)
+def test_a_signal_at_a_gate_ends_the_run_without_a_second_prompt_or_the_step(
+    signal_name: str, cause: str
+) -> None:
+    """The gate's question stays unanswered: no later prompt may take its reader's answer."""
+    fake = FakeStand(STAND)
+    release = an_operator_who_does_not_answer(fake)
+    runner = Runner(fake, STAND, destructive_plan(with_gate=True), options(yes=False))
+    once_asked(fake, getattr(runner, signal_name))
+    try:
+        outcome = runner.execute()
+    finally:
+        release.set()
+    assert outcome.status == "aborted" and outcome.cause == cause
+    assert fake.operator.asked == ["Push? It may damage the screw."]
+    assert not any(event.kind == "gate" for event in outcome.events), "nobody confirmed it"
+    assert fake.force_n == pytest.approx(0.0, abs=100.0), "nothing was pushed"
+    assert_safe(fake)
+
+
+def test_a_hold_limit_met_while_a_gate_asks_ends_the_run_instead_of_asking_again() -> None:
+    held_on_pressure = STAND_PATH.read_text() + (
+        '\n[safety.limits.supply_hold]\nchannel = "pressure_supply"\nhigh = "2600 psi"\n'
+        'action = "hold"\n'
+    )
+    stand = parse_stand(held_on_pressure, str(STAND_PATH))
+    fake = FakeStand(stand)
+    release = an_operator_who_does_not_answer(fake)
+
+    def supply_surges() -> None:
+        fake.pressure_psi = 2700.0
+
+    once_asked(fake, supply_surges)
+    plan = Plan("test", (gate("about to push", "Push?"), hold("rest", "large", "force", 0.0, 0.2)))
+    try:
+        outcome = Runner(fake, stand, plan, options(yes=False)).execute()
+    finally:
+        release.set()
+    assert outcome.status == "aborted"
+    assert outcome.cause.startswith("held on a limit (") and "while the operator was asked" in (
+        outcome.cause
+    )
+    assert fake.operator.asked == ["Push?"]
+    assert_safe(fake)
+
+
+def test_ctrl_c_during_the_pre_flight_ends_the_run_before_the_pump_starts() -> None:
+    fake = FakeStand(STAND)
+    plan = replace(ramp_hold_plan(), preflight=(set_device("auto-zero", zero=["thrust_rod"]),))
+    runner = Runner(fake, STAND, plan, options())
+    zero = fake.conditioners.zero
+    pump_started: list[bool] = []
+    set_lines = fake.set_lines
+
+    def zero_and_interrupt(channel: str) -> float:
+        runner.interrupt()
+        return zero(channel)
+
+    def recording(**states: bool) -> None:
+        pump_started.append(states.get("pump_run", False))
+        set_lines(**states)
+
+    fake.conditioners.zero = zero_and_interrupt  # type: ignore[method-assign]
+    fake.set_lines = recording  # type: ignore[method-assign]
+    outcome = runner.execute()
+    assert outcome.status == "aborted"
+    assert outcome.cause == "interrupted (Ctrl-C) before the stand was armed"
+    assert not any(pump_started), "the pump was never started"
+    assert_safe(fake)
+
+
+def test_a_pump_that_cannot_be_unloaded_leaves_the_run_unconfirmed_and_the_relay_unpulsed() -> None:
+    fake = FakeStand(STAND)
+    fake.estop_open_at_s = 1.0
+    set_lines = fake.set_lines
+    pulses_after: list[float] = []
+
+    def stuck_pump(**states: bool) -> None:
+        if states.get("pump_run") is False:
+            raise OSError("DIO write failed")
+        if "controller_ok" in states and any(e.kind == "safing" for e in runner.events):
+            pulses_after.append(fake.clock[0])
+        set_lines(**states)
+
+    fake.set_lines = stuck_pump  # type: ignore[method-assign]
+    runner = Runner(fake, STAND, ramp_hold_plan(), options())
+    outcome = runner.execute()
+    assert not outcome.safe_confirmed
+    messages = [event.message for event in outcome.events]
+    assert any("controller_ok no longer pulsed" in message for message in messages)
+    stopped_s = next(e.t_s for e in outcome.events if "no longer pulsed" in e.message)
+    assert all(t_s <= stopped_s for t_s in pulses_after)
+
+
+def test_a_live_view_that_fails_to_take_a_block_is_dropped_and_the_run_goes_on() -> None:
+    fake = FakeStand(STAND)
+    runner = Runner(fake, STAND, ramp_hold_plan(), options())
+    runner.sinks.append(FailingSink(RuntimeError("viewer gone"), essential=False))
+    outcome = runner.execute()
+    assert outcome.status == "completed" and outcome.safe_confirmed
+    [stopped] = [event for event in outcome.events if event.kind == "live-view"]
+    assert "viewer gone" in stopped.message and stopped.severity == "warning"

@@ -9,9 +9,11 @@ anything is built.
 from __future__ import annotations
 
 import json
+import signal
 import sys
 from datetime import datetime, tzinfo
 from pathlib import Path
+from typing import Any
 
 import can
 import h5py
@@ -241,3 +243,69 @@ def test_a_hardware_stand_that_cannot_be_opened_closes_what_it_opened(
     with pytest.raises(RigInputError, match=r"cannot open the stand's devices .*can0"):
         hardware.build_hardware_stand(stand)
     assert closed == ["aio", "daq"]
+
+
+@pytest.mark.parametrize(
+    ("signum", "said"),
+    [(signal.SIGTERM, "terminated (SIGTERM)"), (signal.SIGINT, "interrupted (Ctrl-C)")],
+)
+def test_a_signal_while_the_log_is_closed_lets_it_close_whole_and_skips_the_analysis(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, signum: int, said: str
+) -> None:
+    close_outputs = rig.session._close_outputs
+
+    def signalled_while_closing(*args: Any, **kwargs: Any) -> str | None:
+        signal.raise_signal(signum)
+        return close_outputs(*args, **kwargs)
+
+    monkeypatch.setattr(rig.session, "_close_outputs", signalled_while_closing)
+    result = short_run(tmp_path)
+    assert result.status == "completed"
+    assert result.analysis_error == f"not analysed: {said} as the log was being closed"
+    assert result.exit_status() == 1
+    with h5py.File(result.log, "r") as log:
+        assert log["status"][()].decode() == "completed"
+        kinds = {row["kind"].decode() for row in log["events"][()]}
+    assert "safe" in kinds, "the run's last events reached the log"
+
+
+def test_a_stand_that_cannot_be_built_is_refused_and_leaves_no_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def garbled_eds(*args: object, **kwargs: object) -> None:
+        raise ValueError("could not convert string to float: 'ten'")
+
+    monkeypatch.setattr(rig.session, "build_stand", garbled_eds)
+    out = tmp_path / "new" / "runs"
+    with pytest.raises(RigInputError, match=r"the sim stand cannot be built from it \(ValueError"):
+        short_run(out)
+    assert not (tmp_path / "new").exists(), "no folder the run made is left"
+
+
+def test_a_run_that_cannot_be_set_up_is_refused_closes_the_stand_and_leaves_no_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    closed: list[bool] = []
+    build_stand = rig.session.build_stand
+
+    def noting_the_close(*args: Any, **kwargs: Any) -> Any:
+        io = build_stand(*args, **kwargs)
+        close = io.close
+
+        def closing() -> None:
+            closed.append(True)
+            close()
+
+        io.close = closing
+        return io
+
+    def wrong_dimension(*args: object, **kwargs: object) -> None:
+        raise ValueError("Cannot convert from 'force_pound' to 'meter'")
+
+    monkeypatch.setattr(rig.session, "build_stand", noting_the_close)
+    monkeypatch.setattr(rig.session, "Runner", wrong_dimension)
+    out = tmp_path / "runs"
+    with pytest.raises(RigInputError, match=r"the run cannot be set up from it \(ValueError"):
+        short_run(out)
+    assert closed == [True]
+    assert not out.exists()

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import h5py
+import pytest
 
 TIMEOUT_S = 240
 
@@ -53,14 +54,24 @@ def logged_status(log: Path) -> str:
         return handle["status"][()].decode()
 
 
-def test_sigterm_makes_the_stand_safe_and_exits_1(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("signum", "cause"),
+    [
+        (signal.SIGTERM, "terminated (SIGTERM)"),
+        (signal.SIGHUP, "terminated (SIGHUP: the terminal closed)"),
+    ],
+)
+def test_sigterm_or_the_terminal_closing_makes_the_stand_safe_and_exits_1(
+    tmp_path: Path, signum: int, cause: str
+) -> None:
     process = start_run(tmp_path, cycles=40)
     log = wait_until_running(process, tmp_path)
-    process.send_signal(signal.SIGTERM)
+    process.send_signal(signum)
     status, report = finish(process)
     assert status == 1
     assert report["status"] == "aborted"
-    assert "SIGTERM" in report["cause"]
+    assert report["cause"] == cause
+    assert report["safe_confirmed"] is True
     assert any(event["kind"] == "safe" for event in report["events"])
     assert logged_status(log) == "aborted"
 
