@@ -32,7 +32,14 @@ from drivers.das16_pacer import PACER_CLOCKS_HZ, scan_timing
 from drivers.errors import ParameterError
 from drivers.heartbeat_time import heartbeat_time_problem
 from rig.errors import RigInputError
-from rig.units import QuantityError, describe, is_unit, parse_quantity
+from rig.units import (
+    QuantityError,
+    conversion_factor,
+    describe,
+    dimension_name,
+    is_unit,
+    parse_quantity,
+)
 
 #: Input ranges the DAS16/330 gain register offers, as (low, high) volts.
 DAS16_INPUT_RANGES_V: dict[str, tuple[float, float]] = {
@@ -110,10 +117,21 @@ def _check_fraction(value: Any) -> float:
     return float(value)
 
 
+#: The largest gear or encoder ratio (or other plain ratio) a stand config may give.
+MAX_RATIO = 1000.0
+
+
 def _positive_number(value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ValueError(f"expected a plain positive number, got {value!r}")
     return _check_positive(float(value))
+
+
+def _ratio(value: Any) -> float:
+    ratio = _positive_number(value)
+    if ratio > MAX_RATIO:
+        raise ValueError(f"expected a ratio of at most {MAX_RATIO:g}, got {ratio:g}")
+    return ratio
 
 
 # Quantity types: text with its unit, converted to SI, with the sign each must have.
@@ -150,7 +168,9 @@ Leakage = Annotated[
 Density = Annotated[float, BeforeValidator(_quantity("kg/m^3", "870 kg/m^3", "positive"))]
 Modulus = Annotated[float, BeforeValidator(_quantity("Pa", "206 GPa", "positive"))]
 TorqueConstant = Annotated[float, BeforeValidator(_quantity("N*m/A", "1.8 N*m/A", "positive"))]
-Ratio = Annotated[float, BeforeValidator(_positive_number)]
+Ratio = Annotated[float, BeforeValidator(_ratio)]
+#: An amplifier's gain: positive, and a bridge conditioner's may be thousands.
+Gain = Annotated[float, BeforeValidator(_positive_number)]
 Efficiency = Annotated[float, BeforeValidator(_check_fraction)]
 VoltageRate = Annotated[float, BeforeValidator(_quantity("V/s", "0.01 V/s", "non-negative"))]
 ForceRate = Annotated[float, BeforeValidator(_quantity("N/s", "200 kip/s", "positive"))]
@@ -587,7 +607,7 @@ class BridgeCalibration(_Model):
         float, BeforeValidator(_quantity("V/V", "2 mV/V", "positive"))
     ] = Field(alias="sensitivity")
     excitation_v: Voltage = Field(alias="excitation")
-    gain: Ratio
+    gain: Gain
     offset_v: VoltageAny = Field(alias="offset")
     bridge_resistance_ohm: Resistance = Field(alias="bridge_resistance")
     shunt_resistor_ohm: Resistance = Field(alias="shunt_resistor")
@@ -992,9 +1012,14 @@ def _prepare_tables(raw: dict[str, Any]) -> dict[str, Any]:
             ):
                 detector = errors.get(key)
                 if isinstance(detector, dict) and "limit" in detector:
-                    detector["limit"] = _in_units(
-                        f"safety.errors.{key}.limit", detector["limit"], unit
-                    )
+                    where = f"safety.errors.{key}.limit"
+                    detector["limit"] = _in_units(where, detector["limit"], unit)
+                    if not detector["limit"] > 0:
+                        raise _KeyError(
+                            where,
+                            "must be above zero: the loop trips when its error stays beyond"
+                            " it, and no error is below zero",
+                        )
         for name, table in limits.items():
             channel = table.get("channel")
             if not isinstance(channel, str) or channel not in all_units:
@@ -1186,10 +1211,73 @@ def _consistency_problems(config: StandConfig, with_files: bool) -> list[tuple[s
     for role, channel_name in config.feedback.model_dump().items():
         if channel_name not in config.channels:
             add(f"feedback.{role}", f"names no analog channel ({channel_name!r})")
+            continue
+        units, example = _FEEDBACK_UNITS[role]
+        channel_units = config.channels[channel_name].units
+        try:
+            conversion_factor(channel_units, units)
+        except Exception:
+            add(
+                f"feedback.{role}",
+                f"names {channel_name!r}, which reads {channel_units!r}; the"
+                f" {role.replace('_', ' ')} feedback must read {dimension_name(units)}"
+                f" (such as {example})",
+            )
     for name in config.cylinders:
         if name not in config.control:
             add(f"control.{name}", "missing: every cylinder needs force and displacement gains")
     return problems
+
+
+#: What each feedback role must measure: its SI unit, and a unit a channel might read.
+_FEEDBACK_UNITS = {
+    "force": ("N", "lbf"),
+    "displacement": ("m", "in"),
+    "bearing_load": ("N", "lbf"),
+    "load_torque": ("N*m", "in*lbf"),
+}
+
+
+def eds_problems(config: StandConfig) -> list[str]:
+    """Each drive EDS that the CANopen library cannot read as an object dictionary.
+
+    The config itself checks only that the file exists; reading it takes the
+    CANopen library, which only the commands that talk to the drive load.
+    """
+    import canopen  # noqa: PLC0415 (loads only for the commands that read the EDS)
+
+    problems = []
+    for name, device in config.devices.items():
+        if isinstance(device, Cia402Device):
+            path = config.eds_path(name)
+            try:
+                dictionary = canopen.import_od(str(path), device.node_id)
+            except Exception as exc:
+                problems.append(
+                    f"devices.{name}.eds: {path} cannot be read as an EDS"
+                    f" ({type(exc).__name__}: {exc})".replace("\n", " ")
+                )
+                continue
+            missing = [
+                f"0x{index:04X} {what}"
+                for index, what in _CIA402_OBJECTS.items()
+                if index not in dictionary
+            ]
+            if missing:
+                problems.append(
+                    f"devices.{name}.eds: {path} cannot be read as an EDS of a CiA 402 drive"
+                    f" (it has no {', '.join(missing)})"
+                )
+    return problems
+
+
+#: Objects every CiA 402 drive's dictionary holds, which the driver and the twin use.
+_CIA402_OBJECTS = {
+    0x6040: "controlword",
+    0x6041: "statusword",
+    0x6060: "modes of operation",
+    0x6064: "position actual value",
+}
 
 
 def _check_devices(config: StandConfig, add: Callable[[str, str], None], with_files: bool) -> None:
@@ -1324,6 +1412,35 @@ def _check_channels(config: StandConfig, add: Callable[[str, str], None]) -> Non
         add("drive_channels", "two drive channels read the same object")
 
 
+#: The lines the safety chain and the interlocks need, with the direction each must have.
+_SAFETY_LINES = {
+    "pump_run": "out",
+    "unload_valve": "out",
+    "beacon": "out",
+    "estop_chain": "in",
+    "fence_gate": "in",
+    "pressure_switch": "in",
+    "cylinder_code": "in",
+}
+
+
+def _check_port_directions(config: StandConfig, add: Callable[[str, str], None]) -> None:
+    """An 8255 port is all inputs or all outputs; port C in two halves of four bits."""
+    directions: dict[tuple[str, str, int], tuple[str, str]] = {}
+    for name, line in config.digital.items():
+        for bit in range(line.bit, min(8, line.bit + line.width)):
+            group = (line.device, line.port, bit // 4 if line.port == "C" else 0)
+            earlier = directions.setdefault(group, (line.direction, name))
+            if earlier[0] != line.direction:
+                where = f"port {line.port}" + (" bits 4-7" if group[2] else "") * (line.port == "C")
+                add(
+                    f"digital.{name}.direction",
+                    f"{line.direction!r} on {where}, where digital.{earlier[1]} is"
+                    f" {earlier[0]!r}: an 8255 port (port C, each half) is all in or all out",
+                )
+                break
+
+
 def _check_outputs_and_digital(config: StandConfig, add: Callable[[str, str], None]) -> None:
     used_outputs: dict[tuple[str, int], str] = {}
     for name, output in config.outputs.items():
@@ -1357,16 +1474,16 @@ def _check_outputs_and_digital(config: StandConfig, add: Callable[[str, str], No
                     f"port {line.port} bit {bit} is already used by digital.{used_bits[bit_key]}",
                 )
             used_bits[bit_key] = name
-    required = {
-        "pump_run",
-        "unload_valve",
-        "beacon",
-        "estop_chain",
-        "fence_gate",
-        "pressure_switch",
-    }
-    for missing in sorted(required - set(config.digital)):
+    for missing in sorted(set(_SAFETY_LINES) - set(config.digital)):
         add(f"digital.{missing}", "missing: the safety chain needs this line")
+    for name, direction in _SAFETY_LINES.items():
+        needed = config.digital.get(name)
+        if needed is not None and needed.direction != direction:
+            add(
+                f"digital.{name}.direction",
+                f"expected {direction!r}: the runner {'reads' if direction == 'in' else 'sets'}"
+                " this line",
+            )
     watchdog = config.digital.get(CONTROLLER_OK_LINE)
     if watchdog is not None:
         if watchdog.direction != "out" or watchdog.width != 1:
@@ -1382,6 +1499,7 @@ def _check_outputs_and_digital(config: StandConfig, add: Callable[[str, str], No
                 f"expected at least two control ticks ({shortest_s * 1e3:g} ms): the line"
                 " changes once a tick at most",
             )
+    _check_port_directions(config, add)
     coding = config.digital.get("cylinder_code")
     if coding is not None:
         largest = max(cylinder.coding for cylinder in config.cylinders.values())

@@ -10,7 +10,7 @@ from rich.table import Table
 
 from rig import registry
 from rig.cli.common import output, print_json
-from rig.config import load_stand
+from rig.config import ConfigError, eds_problems, load_stand
 from rig.stand_summary import summary
 
 DEFAULT_STAND = "configs/stand.toml"
@@ -51,6 +51,10 @@ def _list(args: argparse.Namespace) -> int:
 
 def _check(args: argparse.Namespace) -> int:
     stand = load_stand(args.config)
+    problems = eds_problems(stand)
+    if problems:
+        more = f" (and {len(problems) - 1} more problem(s))" if len(problems) > 1 else ""
+        raise ConfigError(f"{stand.source}: {problems[0]}{more}")
     report = summary(stand)
     if args.json:
         print_json(report)

@@ -48,7 +48,7 @@ def _drive(args: argparse.Namespace, stop: threading.Event | None = None) -> int
     # the CLI starts fast: CAN and the plant load only for this command
     from drivers.transports.can_bus import open_can_bus  # noqa: PLC0415
     from rig.backends.plant_parameters import plant_parameters  # noqa: PLC0415
-    from rig.config import Cia402Device, load_stand  # noqa: PLC0415
+    from rig.config import Cia402Device, ConfigError, eds_problems, load_stand  # noqa: PLC0415
     from sim_backend import start_drive_twin  # noqa: PLC0415
     from sim_backend.plant import UnloadedMotor  # noqa: PLC0415
 
@@ -63,6 +63,9 @@ def _drive(args: argparse.Namespace, stop: threading.Event | None = None) -> int
     drives = [name for name, device in stand.devices.items() if isinstance(device, Cia402Device)]
     if not drives:
         raise RigInputError(f"{args.config}: no CiA 402 drive among the devices")
+    problems = eds_problems(stand)
+    if problems:
+        raise ConfigError(f"{stand.source}: {problems[0]}")
     parameters = plant_parameters(stand)
     motor = UnloadedMotor(parameters.motor, parameters.drive)
     try:

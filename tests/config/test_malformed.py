@@ -153,6 +153,35 @@ CASES: list[tuple[str, Mutation, str]] = [
         _set("devices.drive.lost_master_timeout", "-5 ms"),
         "devices.drive.lost_master_timeout",
     ),
+    (
+        "error-limit-negative",
+        _set("safety.errors.force.limit", "-10 kip"),
+        "safety.errors.force.limit: must be above zero",
+    ),
+    (
+        "error-limit-zero",
+        _set("safety.errors.motor_position.limit", "0 rev"),
+        "safety.errors.motor_position.limit: must be above zero",
+    ),
+    ("gear-ratio-huge", _set("gear.ratio", 1e300), "gear.ratio: expected a ratio of at most 1000"),
+    ("encoder-ratio-huge", _set("encoder.gear_ratio", 1e300), "encoder.gear_ratio"),
+    (
+        "feedback-of-the-wrong-dimension",
+        _set("feedback.displacement", "thrust_rod"),
+        "feedback.displacement: names 'thrust_rod', which reads 'lbf'; the displacement"
+        " feedback must read a length",
+    ),
+    (
+        "estop-chain-as-an-output",
+        _set("digital.estop_chain.direction", "out"),
+        "digital.estop_chain.direction: expected 'in'",
+    ),
+    ("no-cylinder-code", _delete("digital.cylinder_code"), "digital.cylinder_code: missing"),
+    (
+        "an-output-on-an-input-port",
+        _set("digital.spare", {"device": "aio", "port": "B", "bit": 5, "direction": "out"}),
+        "digital.spare.direction: 'out' on port B, where digital.estop_chain is 'in'",
+    ),
 ]
 
 
@@ -216,3 +245,24 @@ def test_json_error_is_one_object(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert main(["check-config", str(tmp_path / "absent.toml"), "--json"]) == 2
     out = capsys.readouterr().out
     assert json.loads(out)["ok"] is False
+
+
+@pytest.mark.parametrize(
+    ("eds_text", "named"),
+    [
+        ("garbage, not an EDS\n", "MissingSectionHeaderError"),
+        ("", "cannot be read as an EDS"),
+    ],
+)
+def test_a_drive_eds_the_canopen_library_cannot_read_is_refused(
+    tmp_path: Path,
+    stand_data: dict[str, Any],
+    capsys: pytest.CaptureFixture[str],
+    eds_text: str,
+    named: str,
+) -> None:
+    path = _write(tmp_path, stand_data)
+    (tmp_path / "eds" / "rig_drive402.eds").write_text(eds_text)
+    assert main(["check-config", str(path)]) == 2
+    [message] = capsys.readouterr().err.splitlines()
+    assert "devices.drive.eds:" in message and named in message
