@@ -16,7 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 import h5py
 import numpy as np
@@ -643,18 +643,21 @@ def load_profile(
         raise RigInputError(f"{path}: no such profile file")
     if path.suffix.lower() in {".h5", ".hdf5"}:
         return _load_hdf5_profile(path, column, scale, units)
-    with path.open(newline="") as handle:
-        reader = csv.DictReader(handle)
-        if reader.fieldnames is None or "t_s" not in reader.fieldnames:
-            raise RigInputError(f"{path}: a profile CSV needs a header with a t_s column")
-        if column not in reader.fieldnames:
-            raise RigInputError(
-                f"{path}: no column {column!r} (columns: {', '.join(reader.fieldnames)})"
-            )
-        try:
-            rows = [(float(row["t_s"]), float(row[column])) for row in reader]
-        except (TypeError, ValueError) as exc:
-            raise RigInputError(f"{path}: a profile value is not a number ({exc})") from None
+    try:
+        with path.open(newline="", encoding="utf-8") as handle:
+            reader = csv.DictReader(handle)
+            if reader.fieldnames is None or "t_s" not in reader.fieldnames:
+                raise RigInputError(f"{path}: a profile CSV needs a header with a t_s column")
+            if column not in reader.fieldnames:
+                raise RigInputError(
+                    f"{path}: no column {column!r} (columns: {', '.join(reader.fieldnames)})"
+                )
+            try:
+                rows = [(float(row["t_s"]), float(row[column])) for row in reader]
+            except (TypeError, ValueError) as exc:
+                raise RigInputError(f"{path}: a profile value is not a number ({exc})") from None
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise RigInputError(f"{path}: cannot be read as a CSV text file ({exc})") from None
     if not rows:
         raise RigInputError(f"{path}: the profile has no rows")
     times, values = np.array(rows).T
@@ -667,14 +670,20 @@ def _load_hdf5_profile(path: Path, dataset: str, scale: float, units: str | None
             node = handle.get(dataset)
             if not isinstance(node, h5py.Dataset) or node.ndim != 1:
                 raise RigInputError(f"{path}: no one-dimensional dataset {dataset!r}")
+            if node.dtype.kind not in "iuf":
+                raise RigInputError(
+                    f"{path}:{dataset}: holds {node.dtype}, expected numbers (a profile)"
+                )
             values = np.asarray(node[()], dtype=float)
-            rate_hz = float(node.attrs.get("rate_hz", 0.0))
-            t0_s = float(node.attrs.get("t0_s", 0.0))
+            rate_hz = _number_attribute(path, dataset, node.attrs.get("rate_hz", 0.0), "rate_hz")
+            t0_s = _number_attribute(path, dataset, node.attrs.get("t0_s", 0.0), "t0_s")
             stored_units = node.attrs.get("units")
     except OSError as exc:
         raise RigInputError(f"{path}: not a readable HDF5 file ({exc})") from None
     if isinstance(stored_units, bytes):
-        stored_units = stored_units.decode()
+        stored_units = stored_units.decode(errors="replace")
+    if stored_units is not None and not isinstance(stored_units, str):
+        raise RigInputError(f"{path}:{dataset}: its units attribute is not text")
     if units is not None and stored_units is not None and stored_units != units:
         raise RigInputError(f"{path}:{dataset}: is in {stored_units!r}, expected {units!r}")
     if values.size == 0:
@@ -683,6 +692,18 @@ def _load_hdf5_profile(path: Path, dataset: str, scale: float, units: str | None
         raise RigInputError(f"{path}:{dataset}: needs a positive rate_hz attribute")
     times = t0_s + np.arange(values.size) / rate_hz
     return Profile(times, values * scale, f"{path}:{dataset}")
+
+
+def _number_attribute(path: Path, dataset: str, value: Any, name: str) -> float:
+    """A scalar number attribute of a profile dataset, or an input error naming it."""
+    if isinstance(value, np.ndarray) and value.size == 1:
+        value = value.item()
+    if isinstance(value, bool) or not isinstance(value, int | float | np.number):
+        raise RigInputError(f"{path}:{dataset}: its {name} attribute is {value!r}, not a number")
+    number = float(value)
+    if not math.isfinite(number):
+        raise RigInputError(f"{path}:{dataset}: its {name} attribute is not finite")
+    return number
 
 
 def _polished_peak(function: Callable[[float], float], near_s: float, step_s: float) -> float:

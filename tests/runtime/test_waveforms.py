@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import h5py
 import numpy as np
@@ -153,6 +155,35 @@ def test_bad_hdf5_profile_is_input_error(
     write_series(path, "/channels/x", np.arange(5.0), "in")
     with pytest.raises(RigInputError, match=message):
         load_profile(path, dataset, units=units)
+
+
+def test_a_csv_profile_that_is_not_text_is_input_error(tmp_path: Path) -> None:
+    path = tmp_path / "binary.csv"
+    path.write_bytes(b"t_s,v\n0,\xff\n")
+    with pytest.raises(RigInputError, match="cannot be read as a CSV text file"):
+        load_profile(path, "v")
+
+
+@pytest.mark.parametrize(
+    ("damage", "message"),
+    [
+        ({"data": np.array([b"a", b"b"])}, "holds |S1, expected numbers"),
+        ({"attrs": {"rate_hz": "fast"}}, "its rate_hz attribute is 'fast', not a number"),
+        ({"attrs": {"rate_hz": np.array([1.0, 2.0])}}, "its rate_hz attribute is"),
+        ({"attrs": {"t0_s": np.inf}}, "its t0_s attribute is not finite"),
+        ({"attrs": {"units": np.array([1, 2])}}, "its units attribute is not text"),
+    ],
+)
+def test_an_hdf5_profile_of_the_wrong_kind_is_input_error(
+    tmp_path: Path, damage: dict[str, Any], message: str
+) -> None:
+    path = tmp_path / "run.h5"
+    with h5py.File(path, "w") as log:
+        series = log.create_dataset("/p", data=damage.get("data", np.arange(5.0)))
+        series.attrs.update({"rate_hz": 100.0, "t0_s": 0.0, "units": "in"})
+        series.attrs.update(damage.get("attrs", {}))
+    with pytest.raises(RigInputError, match=re.escape(message)):
+        load_profile(path, "/p", units="in")
 
 
 def test_pulse_peak_and_rate() -> None:
