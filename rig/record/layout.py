@@ -18,6 +18,10 @@ FORMAT_NAME = "rig-log"
 FORMAT_VERSION = 1
 
 
+#: No series of a rig log is sampled faster: the DAS16/330's pacer tops out at 312.5 kS/s.
+MAX_SERIES_RATE_HZ = 1e7
+
+
 def series_clock(
     log: object, series: str, dataset: h5py.Dataset, t0_default: float | None = 0.0
 ) -> tuple[float, float]:
@@ -35,7 +39,9 @@ def series_clock(
             number = float(value)
         except (TypeError, ValueError):
             number = math.nan
-        if not math.isfinite(number) or (name == "rate_hz" and not number > 0):
+        if not math.isfinite(number) or (
+            name == "rate_hz" and not 0 < number <= MAX_SERIES_RATE_HZ
+        ):
             raise RigInputError(f"{log}: /{series} has {name} {value!r}; the log is damaged")
         numbers.append(number)
     return numbers[0], numbers[1]

@@ -94,8 +94,18 @@ def panels_to_json(panels: Sequence[Panel]) -> str:
 
 
 def panels_from_json(text: str) -> list[Panel]:
-    """Panels back from the JSON text of `/config/blueprint`."""
-    return [Panel(title=item["title"], series=list(item["series"])) for item in json.loads(text)]
+    """Panels back from the JSON text of `/config/blueprint`; ValueError if it holds none."""
+    try:
+        items = json.loads(text)
+        panels = [Panel(title=item["title"], series=list(item["series"])) for item in items]
+    except (TypeError, KeyError, json.JSONDecodeError) as exc:
+        raise ValueError(f"/config/blueprint is not a list of panels ({exc})") from exc
+    if not all(
+        isinstance(panel.title, str) and all(isinstance(name, str) for name in panel.series)
+        for panel in panels
+    ):
+        raise ValueError("/config/blueprint is not a list of panels (titles and series as text)")
+    return panels
 
 
 def default_panels(groups: Sequence[ClockedGroup]) -> list[Panel]:

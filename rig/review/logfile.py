@@ -172,11 +172,16 @@ class RunLog:
                         f"{self.path}: /{path} is not a sample-clocked series (shape"
                         f" {dataset.shape}, type {dataset.dtype}); the log is damaged"
                     )
+                units = _plain(dataset.attrs.get("units", ""))
+                if not isinstance(units, str):
+                    raise RigInputError(
+                        f"{self.path}: /{path} has units {units!r}, not text; the log is damaged"
+                    )
                 found[path] = SeriesInfo(
                     path=path,
                     kind=kind,
                     name=name,
-                    units=_plain(dataset.attrs.get("units", "")),
+                    units=units,
                     rate_hz=rate_hz,
                     t0_s=t0_s,
                     n_samples=int(dataset.shape[0]),
@@ -231,7 +236,12 @@ class RunLog:
         with reading(self.path):
             if layout.RESULTS_JSON_PATH not in self.file:
                 return {}
-            loaded = json.loads(_plain(self.file[layout.RESULTS_JSON_PATH][()]))
+            text = _plain(self.file[layout.RESULTS_JSON_PATH][()])
+            if not isinstance(text, str):
+                raise RigInputError(
+                    f"{self.path}: {layout.RESULTS_JSON_PATH} is not JSON text; the log is damaged"
+                )
+            loaded = json.loads(text)
             return loaded if isinstance(loaded, dict) else {"value": loaded}
 
     def text(self, path: str) -> str:
@@ -242,7 +252,14 @@ class RunLog:
     def panels(self) -> list[Panel] | None:
         """The view panels the run was recorded with, if it stored them."""
         text = self.text(layout.CONFIG_BLUEPRINT_PATH)
-        return panels_from_json(text) if text else None
+        if not text:
+            return None
+        try:
+            if not isinstance(text, str):
+                raise ValueError(f"{layout.CONFIG_BLUEPRINT_PATH} is not text")
+            return panels_from_json(text)
+        except ValueError as exc:
+            raise RigInputError(f"{self.path}: {exc}; the log is damaged") from exc
 
     def summary_levels(self, info: SeriesInfo) -> list[tuple[int, np.ndarray | h5py.Dataset]]:
         """(bin_samples, rows) of each stored pyramid level of `info`, finest first.
@@ -258,7 +275,14 @@ class RunLog:
             for bin_samples in layout.SUMMARY_BIN_SAMPLES:
                 dataset = self.file.get(layout.summary_path(info.kind, info.name, bin_samples))
                 columns = len(layout.SUMMARY_COLUMNS)
-                if isinstance(dataset, h5py.Dataset) and dataset.shape[1:] == (columns,):
+                # a level that does not fit its series (rows beyond its samples, not numbers)
+                # is not the writer's: the statistics then come from the samples themselves
+                if (
+                    isinstance(dataset, h5py.Dataset)
+                    and dataset.shape[1:] == (columns,)
+                    and dataset.dtype.kind in "fiu"
+                    and dataset.shape[0] <= -(-info.n_samples // bin_samples)
+                ):
                     small = dataset.shape[0] <= SUMMARY_IN_MEMORY_ROWS
                     cached.append((bin_samples, dataset[()] if small else dataset))
             self._summaries[info.path] = cached
@@ -310,10 +334,23 @@ def _check_tables(path: Path, file: h5py.File) -> None:
         table = file.get(table_path)
         fields = set(table.dtype.names or ()) if isinstance(table, h5py.Dataset) else set()
         missing = [name for name in dtype.names or () if name not in fields]
-        if missing:
+        if missing or not isinstance(table, h5py.Dataset):
             raise RigInputError(
                 f"{path}: {table_path} is not the table a rig log holds (no"
                 f" {', '.join(missing)}); the file is damaged"
+            )
+        for name in dtype.names or ():
+            written_kind, stored_kind = dtype[name].kind, table.dtype[name].kind
+            if (written_kind in "fiu") != (stored_kind in "fiu"):
+                raise RigInputError(
+                    f"{path}: {table_path} column {name!r} holds {table.dtype[name]}, not"
+                    f" {'numbers' if written_kind in 'fiu' else 'text'}; the file is damaged"
+                )
+        first_time = "t_s" if table_path == layout.EVENTS_PATH else "t_start_s"
+        if table.shape[0] and not np.isfinite(table.fields(first_time)[()]).all():
+            raise RigInputError(
+                f"{path}: {table_path} has a {first_time} that is not a finite time;"
+                " the file is damaged"
             )
 
 

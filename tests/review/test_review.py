@@ -430,6 +430,24 @@ def test_nan_samples_are_counted_and_left_out_of_the_statistics(tmp_path: Path) 
     }
 
 
+def test_a_summary_level_with_more_bins_than_its_samples_fill_is_not_used(tmp_path: Path) -> None:
+    """The statistics then come from the samples, and still agree with them."""
+    path = tmp_path / "pyramid.h5"
+    group = ClockedGroup("control", "control", 1000.0, [ChannelSpec("force_command", "lbf")])
+    values = np.arange(6586, dtype=np.float32)
+    with RunRecorder(path, synthetic_info("pyramid"), [group]) as recorder:
+        recorder.append("control", values)
+    with h5py.File(path, "r+") as log:
+        level = "summary/control/force_command/bins_1024"
+        rows = log[level][()]
+        del log[level]
+        log.create_dataset(level, data=np.zeros((50, rows.shape[1]), dtype=rows.dtype))
+    with open_log(path) as log:
+        info = log.series["control/force_command"]
+        whole = range_stats(log, info, 0, info.n_samples).as_dict()
+    assert whole["max"] == 6585.0 and whole["mean"] == pytest.approx(3292.5)
+
+
 @pytest.mark.parametrize("command", ["export", "plot", "replay"])
 @pytest.mark.parametrize("link", ["symlink", "hardlink"])
 def test_an_output_that_is_a_link_to_the_log_is_refused_and_the_log_kept(
@@ -473,23 +491,74 @@ def _first_channel(log: h5py.File) -> h5py.Dataset:
     return next(iter(log["channels"].values()))
 
 
+def _table_with(log: h5py.File, path: str, field: str, value: Any) -> None:
+    """Rewrite the first row of a table with `field` set to `value`."""
+    rows = log[path][()]
+    rows[0][field] = value
+    log[path][0] = rows[0]
+
+
+def _text_column_as_numbers(log: h5py.File, path: str, field: str) -> None:
+    rows = log[path][()]
+    dtype = [(name, "<i8" if name == field else rows.dtype[name]) for name in rows.dtype.names]
+    replaced = np.zeros(rows.shape, dtype=dtype)
+    for name in rows.dtype.names:
+        if name != field:
+            replaced[name] = rows[name]
+    del log[path]
+    log.create_dataset(path, data=replaced, maxshape=(None,))
+
+
+def _replace(log: h5py.File, path: str, data: Any) -> None:
+    del log[path]
+    log.create_dataset(path, data=data)
+
+
+ALL_COMMANDS = ("show", "plot", "export", "health")
+#: Damage, and the commands that read what it damages.
 DAMAGE = {
-    "format-version-text": lambda log: log.attrs.__setitem__("format_version", "one"),
-    "format-version-newer": lambda log: log.attrs.__setitem__("format_version", 99),
-    "rate-zero": lambda log: _first_channel(log).attrs.__setitem__("rate_hz", 0.0),
-    "t0-nan": lambda log: _first_channel(log).attrs.__setitem__("t0_s", float("nan")),
+    "format-version-text": (
+        lambda log: log.attrs.__setitem__("format_version", "one"),
+        ALL_COMMANDS,
+    ),
+    "format-version-newer": (
+        lambda log: log.attrs.__setitem__("format_version", 99),
+        ALL_COMMANDS,
+    ),
+    # the health monitor reads the motor series only, not the first channel
+    "rate-zero": (
+        lambda log: _first_channel(log).attrs.__setitem__("rate_hz", 0.0),
+        ALL_COMMANDS[:3],
+    ),
+    "rate-past-any-pacer": (
+        lambda log: _first_channel(log).attrs.__setitem__("rate_hz", 1e308),
+        ALL_COMMANDS[:3],
+    ),
+    "t0-nan": (
+        lambda log: _first_channel(log).attrs.__setitem__("t0_s", float("nan")),
+        ALL_COMMANDS[:3],
+    ),
+    "units-not-text": (
+        lambda log: _first_channel(log).attrs.__setitem__("units", np.array([1, 2])),
+        ALL_COMMANDS[:3],
+    ),
+    "event-time-nan": (lambda log: _table_with(log, "events", "t_s", np.nan), ALL_COMMANDS),
+    "step-start-nan": (lambda log: _table_with(log, "steps", "t_start_s", np.nan), ALL_COMMANDS),
+    "step-names-as-numbers": (
+        lambda log: _text_column_as_numbers(log, "steps", "name"),
+        ALL_COMMANDS,
+    ),
+    "results-json-a-number": (lambda log: _replace(log, "results_json", 5), ("show",)),
+    "blueprint-not-panels": (
+        lambda log: _replace(log, "config/blueprint", '{"a": 1}'),
+        ("plot",),
+    ),
 }
 
 
 @pytest.mark.parametrize(
     ("damage", "command"),
-    [
-        (damage, command)
-        for damage in sorted(DAMAGE)
-        for command in ("show", "plot", "export", "health")
-        # the health monitor reads the motor series only, not the first channel
-        if command != "health" or damage.startswith("format-version")
-    ],
+    [(damage, command) for damage in sorted(DAMAGE) for command in DAMAGE[damage][1]],
 )
 def test_a_damaged_log_exits_2_naming_the_damage(
     runs_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture, damage: str, command: str
@@ -497,7 +566,7 @@ def test_a_damaged_log_exits_2_naming_the_damage(
     log = tmp_path / "damaged.h5"
     log.write_bytes((runs_dir / "good.h5").read_bytes())
     with h5py.File(log, "r+") as file:
-        DAMAGE[damage](file)
+        DAMAGE[damage][0](file)
     argv = {
         "show": ["review", "show", str(log)],
         "plot": ["review", "plot", str(log), "-o", str(tmp_path / "x.png")],
