@@ -20,6 +20,8 @@ from rig.sequence import Plan
 from rig.units import conversion_factor
 
 LBF_N = conversion_factor("lbf", "N")
+#: The fastest command frequency a plan may ask: a tenth of the stand's 1 kHz control rate.
+MAX_COMMAND_HZ = 100.0
 IN_M = conversion_factor("in", "m")
 #: Bridge channels zeroed and shunt-calibrated before a run puts load on the stand.
 BRIDGE_CHANNELS = (

@@ -18,6 +18,7 @@ import numpy as np
 
 from experiments.common import (
     BRIDGE_CHANNELS,
+    MAX_COMMAND_HZ,
     STANDARD_PANELS,
     ZEROED_CHANNELS,
     ExperimentDefinition,
@@ -36,7 +37,15 @@ PARAMETERS = (
     ),
     Parameter("mean_force", "quantity", "30 kip", "level ramped to and held", unit="N"),
     Parameter("amplitude", "quantity", "5 kip", "sine amplitude about the level", unit="N"),
-    Parameter("frequency", "quantity", "1 Hz", "sine frequency", unit="Hz", minimum=0.01),
+    Parameter(
+        "frequency",
+        "quantity",
+        "1 Hz",
+        "sine frequency",
+        unit="Hz",
+        maximum=MAX_COMMAND_HZ,
+        minimum=0.01,
+    ),
     Parameter("cycles", "integer", 10, "sine cycles", minimum=2),
     Parameter("hold_time", "quantity", "2 s", "hold before the sine", unit="s", minimum=0.1),
     Parameter("load_rate", "quantity", "20 kip/s", "ramp rate", unit="N/s", minimum=1.0),

@@ -15,6 +15,7 @@ import math
 from experiments.common import (
     BRIDGE_CHANNELS,
     IN_M,
+    MAX_COMMAND_HZ,
     ZEROED_CHANNELS,
     ExperimentDefinition,
     kip,
@@ -31,7 +32,15 @@ CYLINDER = "small"
 TAPER_CYCLES = 1.0
 
 PARAMETERS = (
-    Parameter("frequency", "quantity", "6 Hz", "the test frequency", unit="Hz", minimum=0.1),
+    Parameter(
+        "frequency",
+        "quantity",
+        "6 Hz",
+        "the test frequency",
+        unit="Hz",
+        maximum=MAX_COMMAND_HZ,
+        minimum=0.1,
+    ),
     Parameter(
         "amplitude_pp", "quantity", "1.3 in", "nut motion, peak to peak", unit="m", minimum=1e-4
     ),
@@ -41,6 +50,7 @@ PARAMETERS = (
         ["1 Hz", "2 Hz", "3 Hz", "4 Hz", "5 Hz"],
         "frequencies run before the test frequency",
         unit="Hz",
+        maximum=MAX_COMMAND_HZ,
         minimum=0.1,
     ),
     Parameter(
@@ -49,6 +59,7 @@ PARAMETERS = (
         ["6.5 Hz", "7 Hz"],
         "frequencies beyond the pump's flow, run to show the roll-off",
         unit="Hz",
+        maximum=MAX_COMMAND_HZ,
         minimum=0.1,
     ),
     Parameter("cycles", "integer", 10, "full-amplitude cycles at each frequency", minimum=2),

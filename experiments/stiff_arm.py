@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from experiments.common import (
     BRIDGE_CHANNELS,
+    MAX_COMMAND_HZ,
     ZEROED_CHANNELS,
     ExperimentDefinition,
     kip,
@@ -41,6 +42,7 @@ PARAMETERS = (
         "0.25 Hz",
         "cycle rate (slow: quasi-static)",
         unit="Hz",
+        maximum=MAX_COMMAND_HZ,
         minimum=1e-3,
     ),
     Parameter(

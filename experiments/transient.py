@@ -23,6 +23,7 @@ from experiments.common import (
     BRIDGE_CHANNELS,
     IN_M,
     LBF_N,
+    MAX_COMMAND_HZ,
     STANDARD_PANELS,
     ZEROED_CHANNELS,
     ExperimentDefinition,
@@ -66,6 +67,7 @@ PARAMETERS = (
         "6 Hz",
         "ringing frequency of the transients",
         unit="Hz",
+        maximum=MAX_COMMAND_HZ,
         minimum=0.1,
     ),
     Parameter(

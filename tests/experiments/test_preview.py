@@ -353,3 +353,22 @@ def test_a_load_the_motor_cannot_hold_is_refused_and_one_above_its_rating_warned
     hold = next(w for w in warned["warnings"] if w["step"] == "hold")
     assert "holding the nut against 45 kip takes 405 N*m" in hold["message"]
     assert "draws 135 A against a rated 110 A" in hold["message"]
+
+
+@pytest.mark.parametrize(
+    ("experiment", "parameter"),
+    [
+        ("stiff_arm", "frequency"),
+        ("passive_damping", "frequency"),
+        ("passive_damping", "sweep_frequencies"),
+        ("load_tracking", "frequency"),
+        ("transient", "frequency"),
+    ],
+)
+def test_a_frequency_past_what_the_loop_follows_is_refused_naming_it(
+    experiment: str, parameter: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A tenth of the 1 kHz control rate; 1e300 Hz used to overflow or pass with no time."""
+    assert main(["preview", experiment, "--set", f"{parameter}=1e300 Hz"]) == 2
+    [line] = capsys.readouterr().err.splitlines()
+    assert f"parameter {parameter!r}: 1e+300 Hz is above the maximum 100 Hz" in line
