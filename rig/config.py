@@ -185,7 +185,7 @@ WearCoefficient = Annotated[float, BeforeValidator(_quantity("1/N", "1e-9 /lbf",
 class _Model(BaseModel):
     """Base of every config section: immutable, unknown keys rejected."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=False, strict=True)
 
 
 # --- mechanical and hydraulic sections ------------------------------------------
@@ -1086,9 +1086,13 @@ def _named_tables(data: dict[str, Any], key: str, prefix: str = "") -> dict[str,
 
 
 def _units_of(path: str, table: dict[str, Any]) -> str:
-    units = table.get("units")
-    if not isinstance(units, str):
+    if "units" not in table:
         raise _KeyError(f"{path}.units", "missing key (expected the channel's unit, e.g. 'lbf')")
+    units = table["units"]
+    if not isinstance(units, str) or not units.strip():
+        raise _KeyError(
+            f"{path}.units", f"expected the channel's unit as text (e.g. 'lbf'), got {units!r}"
+        )
     if not is_unit(units):
         raise _KeyError(f"{path}.units", f"{units!r} is not a unit pint knows")
     return units

@@ -177,6 +177,15 @@ CASES: list[tuple[str, Mutation, str]] = [
         "digital.estop_chain.direction: expected 'in'",
     ),
     ("no-cylinder-code", _delete("digital.cylinder_code"), "digital.cylinder_code: missing"),
+    ("coding-as-a-bool", _set("cylinders.large.coding", True), "cylinders.large.coding"),
+    ("count-as-a-float", _set("stiff_arm.in_parallel", 2.0), "stiff_arm.in_parallel"),
+    ("number-as-text", _set("stiff_arm.poisson_ratio", "0.3"), "stiff_arm.poisson_ratio"),
+    (
+        "units-a-number",
+        _set("channels.thrust_rod.units", 5),
+        "channels.thrust_rod.units: expected the channel's unit as text (e.g. 'lbf'), got 5",
+    ),
+    ("units-empty", _set("channels.thrust_rod.units", ""), "channels.thrust_rod.units"),
     (
         "an-output-on-an-input-port",
         _set("digital.spare", {"device": "aio", "port": "B", "bit": 5, "direction": "out"}),
