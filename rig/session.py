@@ -164,6 +164,10 @@ def run(
             raise RigInputError(
                 f"{stand.source}: the run cannot be set up from it ({type(exc).__name__}: {exc})"
             ) from exc
+        for problem in _panel_problems(prepared, groups):
+            prepared.check.warnings.append(problem)  # logged with the preview's warnings
+            if warn is not None:
+                warn(problem)
         signals = ending.enter_context(_signals_to(runner))
         try:
             run_id, log_path, rrd_path, recorder = _new_log(out_dir, request, prepared, groups)
@@ -284,6 +288,21 @@ def _new_log(
             continue  # another run took the name between the check and the create
         except OSError as exc:
             raise RigInputError(f"--out {out_dir}: cannot create the log ({exc})") from None
+
+
+def _panel_problems(prepared: Prepared, groups: list[ClockedGroup]) -> list[Violation]:
+    """A live-view panel series the run does not record (a misspelt name shows nothing)."""
+    recorded = {f"{group.kind}/{channel.name}" for group in groups for channel in group.channels}
+    return [
+        Violation(
+            "view",
+            f"the panel {title!r} shows {name}, which this run does not record"
+            f" (series are named like channels/thrust_rod or control/force_command)",
+        )
+        for title, series in prepared.experiment.panels()
+        for name in series
+        if name not in recorded
+    ]
 
 
 def _panels(prepared: Prepared) -> list[Panel]:

@@ -146,7 +146,8 @@ def _runs_table(directory: str, listing: dict[str, Any], columns: tuple[str, ...
             "experiment": run["experiment"],
             "backend": run["backend"],
             "duration": duration,
-            "status": _status_markup(run["status"]),
+            "status": _status_markup(run["status"])
+            + (", [yellow]analysis failed[/yellow]" if run.get("analysis_error") else ""),
             "trips": "" if run["trips"] is None else str(run["trips"]),
         }
         table.add_row(*(cells[column] for column in columns))

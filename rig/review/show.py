@@ -96,6 +96,7 @@ def list_runs(directory: str | Path = "runs") -> dict[str, Any]:
                         "started_utc": str(log.attrs.get("started_utc", "")),
                         "duration_s": log.duration_s,
                         "trips": sum(1 for event in events if event["severity"] == "trip"),
+                        "analysis_error": log.results().get("analysis_error"),
                     }
                 )
         except RigInputError as exc:
@@ -109,6 +110,7 @@ def list_runs(directory: str | Path = "runs") -> dict[str, Any]:
                     "started_utc": "",
                     "duration_s": None,
                     "trips": None,
+                    "analysis_error": None,
                     "error": str(exc),
                 }
             )

@@ -400,6 +400,21 @@ def test_an_80_column_terminal_shows_each_run_id_whole(
     assert "┃ experiment" in wide.file.getvalue()
 
 
+def test_a_run_whose_analysis_failed_is_listed_as_such(
+    runs_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    failed = tmp_path / "failed.h5"
+    shutil.copy(runs_dir / "good.h5", failed)
+    append_results(failed, {"analysis_error": "ZeroDivisionError: no cycles"})
+    status, out = _run_cli(["review", "list", str(tmp_path), "--json"], capsys)
+    assert status == 0
+    [listed] = json.loads(out)["runs"]
+    assert listed["status"] == "completed"
+    assert listed["analysis_error"] == "ZeroDivisionError: no cycles"
+    assert main(["review", "list", str(tmp_path)]) == 0
+    assert "completed, analysis failed" in capsys.readouterr().out
+
+
 def test_nan_samples_are_counted_and_left_out_of_the_statistics(tmp_path: Path) -> None:
     """The runtime writes NaN for the command of the loop that is not closed."""
     path = tmp_path / "nan.h5"

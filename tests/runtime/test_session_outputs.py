@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import signal
 import sys
+from dataclasses import replace
 from datetime import datetime, tzinfo
 from pathlib import Path
 from typing import Any
@@ -20,7 +21,9 @@ import h5py
 import pytest
 
 import rig.session
+from experiments import load_tracking
 from experiments.common import ExperimentDefinition
+from rig import registry
 from rig.backends import hardware
 from rig.config import load_stand
 from rig.errors import RigInputError
@@ -309,3 +312,16 @@ def test_a_run_that_cannot_be_set_up_is_refused_closes_the_stand_and_leaves_no_f
         short_run(out)
     assert closed == [True]
     assert not out.exists()
+
+
+def test_a_live_view_panel_naming_a_series_not_recorded_is_warned_about_and_logged(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    misspelt = replace(load_tracking.EXPERIMENT, view=(("Typo", ("channels/thrust_rodd",)),))
+    monkeypatch.setattr(registry, "find", lambda name: misspelt)
+    warned: list[str] = []
+    request = RunRequest("load_tracking", overrides=SHORT, out_dir=str(tmp_path), yes=True)
+    result = run(request, warn=lambda warning: warned.append(warning.message))
+    said = "the panel 'Typo' shows channels/thrust_rodd, which this run does not record"
+    assert any(said in message for message in warned)
+    assert any(said in event.message for event in result.events if event.kind == "preview")
