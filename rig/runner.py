@@ -1399,7 +1399,13 @@ class Runner:
             sink.append(group, values, raw)
         except Exception as exc:
             if getattr(sink, "essential", True):
-                raise
+                # the loop is sound, only the record is not: unload under control; a sink
+                # that can take nothing more is let go, one short of room keeps the ending
+                if getattr(sink, "failed", True):
+                    self.sinks.remove(sink)
+                raise _StopRunError(
+                    "aborted", f"the log cannot go on: {exc}", False, "recording"
+                ) from exc
             self.sinks.remove(sink)
             self._event(
                 "warning",

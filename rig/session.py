@@ -35,7 +35,16 @@ from rig.json_text import to_json
 from rig.live import LiveView
 from rig.planning import Prepared, RunRequest, prepare, refuse_if_unsafe
 from rig.preview import Violation
-from rig.record import ChannelSpec, ClockedGroup, Panel, RunInfo, RunRecorder, append_results
+from rig.record import (
+    MIN_ROOM_BYTES,
+    ChannelSpec,
+    ClockedGroup,
+    Panel,
+    RunInfo,
+    RunRecorder,
+    append_results,
+    room_bytes,
+)
 from rig.record.writer import PARTIAL_SUFFIX
 from rig.runner import CONTROL_COLUMNS, Event, Runner, RunOptions, RunOutcome
 from rig.stand import AnalogChannelInfo
@@ -348,9 +357,16 @@ def _writable_folder(out_dir: Path) -> list[Path]:
         out_dir.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryFile(dir=out_dir):
             pass
+        room = room_bytes(out_dir)
     except OSError as exc:
         _remove_folders(created)
         raise RigInputError(f"--out {out_dir}: cannot write logs there ({exc})") from None
+    if room < MIN_ROOM_BYTES:
+        _remove_folders(created)
+        raise RigInputError(
+            f"--out {out_dir}: {room / 1e6:.0f} MB of room for the log (disk space or file-size"
+            f" limit); a run needs at least {MIN_ROOM_BYTES / 1e6:.0f} MB"
+        )
     return created
 
 

@@ -47,7 +47,14 @@ docs/log-format.md.
 """
 
 from rig.record.layout import FORMAT_NAME, FORMAT_VERSION
-from rig.record.recorder import RecorderError, RecorderStats, RunRecorder
+from rig.record.recorder import (
+    MIN_ROOM_BYTES,
+    LogShortOfRoomError,
+    RecorderError,
+    RecorderStats,
+    RunRecorder,
+    room_bytes,
+)
 from rig.record.spec import (
     FINAL_STATUSES,
     ChannelSpec,
@@ -64,8 +71,10 @@ __all__ = [
     "FINAL_STATUSES",
     "FORMAT_NAME",
     "FORMAT_VERSION",
+    "MIN_ROOM_BYTES",
     "ChannelSpec",
     "ClockedGroup",
+    "LogShortOfRoomError",
     "LogWriter",
     "Panel",
     "RecorderError",
@@ -76,4 +85,5 @@ __all__ = [
     "default_panels",
     "panels_from_json",
     "panels_to_json",
+    "room_bytes",
 ]

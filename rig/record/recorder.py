@@ -11,6 +11,8 @@ last resort, recorded once per backlog episode as a `recorder-stall` event
 
 from __future__ import annotations
 
+import resource
+import shutil
 import threading
 import time
 from collections import deque
@@ -36,6 +38,10 @@ _WAKE_BYTES = 1 << 20
 
 class RecorderError(RuntimeError):
     """The writer thread failed (disk full, I/O error); the log stops growing."""
+
+
+class LogShortOfRoomError(RecorderError):
+    """The log is close to filling its disk: the run must end, and the log can still close."""
 
 
 @dataclass
@@ -138,6 +144,25 @@ def _is_urgent(item: _Item) -> bool:
     return isinstance(item, _Call) and item.method in ("flush", "close")
 
 
+#: Room left for a log below which its run is ended while the log can still be closed
+#: whole: a minute of the fastest scan the stand records (13 channels at 25 kHz), and more.
+MIN_ROOM_BYTES = 128 << 20
+
+
+def room_bytes(folder: str | Path, log: str | Path | None = None) -> int:
+    """Bytes a log in `folder` may still grow by: the disk's free space, and the file-size limit.
+
+    The process's file-size limit (`ulimit -f`) caps one file as a full disk caps
+    them all; `log` is the file already being written, whose size counts against it.
+    """
+    room = shutil.disk_usage(folder).free
+    limit, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
+    if limit != resource.RLIM_INFINITY:
+        size = Path(log).stat().st_size if log is not None and Path(log).exists() else 0
+        room = min(room, limit - size)
+    return max(0, room)
+
+
 class RunRecorder:
     """Records one run to an HDF5 log from a writer thread; see the `rig.record` docstring."""
 
@@ -152,6 +177,7 @@ class RunRecorder:
         reopen_every_bytes: int = 1 << 30,
         backlog_limit_bytes: int = 64 << 20,
         stall_limit_bytes: int = 256 << 20,
+        min_room_bytes: int = MIN_ROOM_BYTES,
     ) -> None:
         if flush_interval_s <= 0:
             raise ValueError(f"flush_interval_s must be positive, got {flush_interval_s}")
@@ -174,6 +200,10 @@ class RunRecorder:
         self._closing = False
         self._closed = False
         self._error: BaseException | None = None
+        self._min_room_bytes = min_room_bytes
+        #: Why the log is running out of room, once it is; said once to the producer.
+        self._short_of_room: str | None = None
+        self._short_of_room_said = False
         self.stats = RecorderStats()
         self._thread = threading.Thread(target=self._run_writer, name="rig-recorder", daemon=True)
         self._thread.start()
@@ -217,6 +247,15 @@ class RunRecorder:
         nbytes = block.nbytes + (raw_block.nbytes if raw_block is not None else 0)
         self._put(_Block(group, block, raw_block), nbytes)
         self._samples_queued[group] += block.shape[0]
+        if self._short_of_room is not None and not self._short_of_room_said:
+            # once: the run that hears it ends, and its last samples and events still fit
+            self._short_of_room_said = True
+            raise LogShortOfRoomError(self._short_of_room)
+
+    @property
+    def failed(self) -> bool:
+        """True once the writer has failed: nothing more reaches the log."""
+        return self._error is not None
 
     def event(self, t_s: float, severity: str, kind: str, source: str, message: str) -> None:
         """Queue one row of the events table (severity: info | warning | error | trip)."""
@@ -342,6 +381,18 @@ class RunRecorder:
         row = np.array([(t_s, severity, kind, "recorder", message)], dtype=layout.EVENT_DTYPE)
         self._fifo.put(_Call("add_events", (row,)), 256)
 
+    def _watch_room(self) -> None:
+        """After a flush: note when the log's room falls below the margin (writer thread)."""
+        if self._short_of_room is not None:
+            return
+        room = room_bytes(self.path.parent, self.path)
+        if room < self._min_room_bytes:
+            self._short_of_room = (
+                f"the log has {room / 1e6:.0f} MB of room left (disk space or file-size"
+                f" limit), under the {self._min_room_bytes / 1e6:.0f} MB a run keeps in hand:"
+                " the run ends while its log can still be closed whole"
+            )
+
     def _raise_if_failed(self) -> None:
         if self._error is not None:
             raise RecorderError(f"recording to {self.path} failed: {self._error}") from self._error
@@ -379,6 +430,7 @@ class RunRecorder:
                 elif time.monotonic() >= next_flush:
                     self._writer.flush()
                     next_flush = time.monotonic() + self.flush_interval_s
+                    self._watch_room()
         except BaseException as exc:
             self._error = exc
             self._fifo.release(self._fifo.queued_bytes)

@@ -286,7 +286,24 @@ class LogWriter:
         self._file.close()
 
     def abandon(self) -> None:
-        """Close the file after a write error without touching `/status`."""
+        """Let go of the file after the writer failed, leaving on disk what its last flush left.
+
+        HDF5 cannot close a file whose cached metadata it fails to write (disk
+        full, file too large, an I/O error): it keeps it open and tries again
+        as the program exits, where it hangs or crashes. So the descriptor is
+        first pointed at the null device and the close then succeeds. Nothing
+        after the failure reaches the disk, which holds the log as of the last
+        flush that completed (with `/status` still `running`: incomplete).
+        """
+        try:
+            descriptor = self._file.id.get_vfd_handle()
+            null = os.open(os.devnull, os.O_WRONLY)
+            try:
+                os.dup2(null, descriptor)
+            finally:
+                os.close(null)
+        except Exception:  # no descriptor to redirect: the close below is all there is
+            pass
         try:
             self._file.close()
         except Exception:  # the file is already broken; closing is best effort

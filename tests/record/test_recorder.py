@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import shutil
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -15,6 +16,7 @@ import pytest
 from rig.record import (
     ChannelSpec,
     ClockedGroup,
+    LogShortOfRoomError,
     LogWriter,
     RecorderError,
     RunRecorder,
@@ -355,3 +357,67 @@ def test_a_log_never_replaces_a_file_of_its_name(
         LogWriter(raced, synthetic_info("raced"), stand_groups())
     assert raced.read_bytes() == b"the other run"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fresh.h5", "raced.h5", "taken.h5"]
+
+
+#: A writer that runs out of file size mid-run (`ulimit -f`), then closes and exits.
+_OUT_OF_ROOM = """
+import resource, signal, sys
+import numpy as np
+from rig.record import RunRecorder
+from rig.record.synthetic import stand_groups, synthetic_info
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+resource.setrlimit(resource.RLIMIT_FSIZE, (2_000_000, resource.RLIM_INFINITY))
+groups = stand_groups(5000.0)
+recorder = RunRecorder(sys.argv[1], synthetic_info("full"), groups, flush_interval_s=0.05,
+                       min_room_bytes=0)
+failed = False
+try:
+    for _ in range(400):
+        for group in groups:
+            shape = (500, len(group.channels))
+            raw = np.zeros(shape, np.uint16) if group.has_raw else None
+            recorder.append(group.name, np.zeros(shape, np.float32), raw)
+except Exception:
+    failed = True
+try:
+    recorder.close("aborted")
+except Exception:
+    failed = True
+print("failed" if failed else "fitted")
+"""
+
+
+def test_a_writer_whose_writes_fail_lets_go_of_the_file_and_the_program_exits(
+    tmp_path: Path,
+) -> None:
+    """HDF5 used to hang or crash at exit on a file it could not flush (disk full)."""
+    finished = subprocess.run(
+        [sys.executable, "-c", _OUT_OF_ROOM, str(tmp_path / "full.h5")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert finished.returncode == 0, finished.stderr[-2000:]
+    assert finished.stdout.strip() == "failed"
+
+
+def test_a_log_short_of_room_says_so_once_and_still_closes_whole(tmp_path: Path) -> None:
+    path = tmp_path / "short.h5"
+    groups = stand_groups(5000.0)
+    recorder = RunRecorder(
+        path, synthetic_info("short"), groups, flush_interval_s=0.01, min_room_bytes=1 << 62
+    )
+    said: list[str] = []
+    deadline = time.monotonic() + 30
+    while not said and time.monotonic() < deadline:
+        try:
+            recorder.append("control", np.zeros((10, len(groups[2].channels))))
+        except LogShortOfRoomError as exc:
+            said.append(str(exc))
+        time.sleep(0.005)
+    assert said and "of room left" in said[0]
+    recorder.append("control", np.zeros((10, len(groups[2].channels))))  # said once only
+    recorder.close("aborted")
+    with h5py.File(path, "r") as log:
+        assert log["status"][()].decode() == "aborted"

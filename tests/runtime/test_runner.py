@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from rig.config import load_stand, parse_stand
+from rig.record import LogShortOfRoomError
 from rig.runner import Event, Runner, RunOptions, RunOutcome
 from rig.sequence import (
     CheckResult,
@@ -1034,3 +1035,39 @@ def test_a_live_view_that_fails_to_take_a_block_is_dropped_and_the_run_goes_on()
     assert outcome.status == "completed" and outcome.safe_confirmed
     [stopped] = [event for event in outcome.events if event.kind == "live-view"]
     assert "viewer gone" in stopped.message and stopped.severity == "warning"
+
+
+def test_a_log_short_of_room_ends_the_run_with_a_controlled_unload_and_keeps_recording() -> None:
+    class ShortOfRoomLog:
+        """Takes every block, and says once, loaded, that its disk is nearly full."""
+
+        essential, failed = True, False
+
+        def __init__(self) -> None:
+            self.blocks, self.said = 0, False
+
+        def append(self, *args: object) -> None:
+            self.blocks += 1
+            if fake.force_n > 10_000 * LBF and not self.said:
+                self.said = True
+                raise LogShortOfRoomError("the log has 50 MB of room left")
+
+        def event(self, *args: object) -> None:
+            pass
+
+        def step_started(self, *args: object) -> None:
+            pass
+
+        def step_finished(self, *args: object) -> None:
+            pass
+
+    fake = FakeStand(STAND)
+    runner = Runner(fake, STAND, ramp_hold_plan(), options())
+    log = ShortOfRoomLog()
+    runner.sinks.append(log)
+    outcome = runner.execute()
+    assert outcome.status == "aborted"
+    assert outcome.cause == "the log cannot go on: the log has 50 MB of room left"
+    assert "controlled unload" in safe_event(outcome).message, "the loop was sound: unloaded"
+    assert log in runner.sinks and log.blocks > 1, "the ending was still recorded"
+    assert_safe(fake)

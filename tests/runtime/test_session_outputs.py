@@ -13,6 +13,7 @@ import signal
 import sys
 from dataclasses import replace
 from datetime import datetime, tzinfo
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +21,7 @@ import can
 import h5py
 import pytest
 
+import rig.record.recorder
 import rig.session
 from experiments import load_tracking
 from experiments.common import ExperimentDefinition
@@ -325,3 +327,27 @@ def test_a_live_view_panel_naming_a_series_not_recorded_is_warned_about_and_logg
     said = "the panel 'Typo' shows channels/thrust_rodd, which this run does not record"
     assert any(said in message for message in warned)
     assert any(said in event.message for event in result.events if event.kind == "preview")
+
+
+def test_a_log_short_of_room_ends_the_run_under_control_and_closes_whole(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The disk filling: the run ends while its log still fits (see the runner's test too)."""
+    monkeypatch.setattr(rig.record.recorder, "room_bytes", lambda folder, log=None: 50 << 20)
+    monkeypatch.setattr(rig.session, "RunRecorder", partial(RunRecorder, flush_interval_s=0.05))
+    result = short_run(tmp_path)
+    assert result.status == "aborted" and result.exit_status() == 1
+    assert result.extra["cause"].startswith("the log cannot go on: the log has 52 MB of room")
+    shown = show_log(result.log)
+    assert shown["status"] == "aborted"
+    assert any(event["kind"] == "safe" for event in shown["events"]), "the ending reached the log"
+
+
+def test_a_run_is_refused_where_a_log_has_no_room(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(rig.session, "room_bytes", lambda folder: 3 << 20)
+    out = tmp_path / "runs"
+    with pytest.raises(RigInputError, match=r"--out .*: 3 MB of room for the log .*least 134 MB"):
+        short_run(out)
+    assert not out.exists()
