@@ -1748,22 +1748,42 @@ class Runner:
         """
         if self._drive_lost:
             if self._drive_stops_itself:
-                self._watch_drive_stop()
-            self.io.drive.disable()
+                self._disabled_after(self._watch_drive_stop)
+            else:
+                self.io.drive.disable()
             return
         if not self._motor.enabled:
             return
         self._drive_stopping = True
-        self.io.drive.quick_stop()
-        for _ in self._within_safe_state_time():
-            self._safing_tick(control=False)
-            if self._blind:
-                self._drive = self.io.drive.sync()
-                self.io.drive.send(self._motor.target)
-            if abs(self._drive.screw_speed_rev_s) < STOPPED_SPEED_REV_S:
-                break
-        self.io.drive.disable()
+
+        def quick_stop() -> None:
+            self.io.drive.quick_stop()
+            for _ in self._within_safe_state_time():
+                self._safing_tick(control=False)
+                if self._blind:
+                    self._drive = self.io.drive.sync()
+                    self.io.drive.send(self._motor.target)
+                if abs(self._drive.screw_speed_rev_s) < STOPPED_SPEED_REV_S:
+                    break
+
+        self._disabled_after(quick_stop)
         self._motor.enabled = False
+
+    def _disabled_after(self, stop: Callable[[], None]) -> None:
+        """`stop` the drive, then disable it, even when the stop could not be followed.
+
+        A drive whose cyclic exchange broke cannot be watched to rest; its
+        disable then goes over SDO (see the drive's `disable`). The stage is
+        still left unconfirmed, saying so: the motor may have been coasting.
+        """
+        try:
+            stop()
+        except Exception as exc:
+            self.io.drive.disable()
+            raise _SafingError(
+                f"its stop could not be followed ({exc}); it was disabled without"
+            ) from exc
+        self.io.drive.disable()
 
     def _watch_drive_stop(self) -> None:
         """Cycle a drive stopping by itself, the scan going on, until it has ended the stop.

@@ -16,6 +16,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import can
 import numpy as np
 
 from drivers.conditioner import ConditionerDriver
@@ -156,12 +157,22 @@ class DriveAdapter:
         self.driver.quick_stop()
 
     def disable(self) -> None:
+        """Power stage off: through the cyclic exchange, or over SDO where that fails.
+
+        Without PDOs (a start-up that failed), or when the cyclic disable
+        itself fails (a bug, a bus error), the controlword is written over SDO:
+        a path of its own to the drive, confirmed by the statusword it reads.
+        """
+        why = "the start-up failed"
         if self._started:
-            self._call(self.driver.disable)
-            return
-        state = self._call(self.driver.disable_over_sdo)  # no PDOs: the start-up failed
+            try:
+                self._call(self.driver.disable)
+                return
+            except Exception as exc:
+                why = f"the cyclic disable failed ({exc})"
+        state = self._call(self.driver.disable_over_sdo)
         if state not in POWER_STAGE_OFF:
-            raise DeviceFaultError("drive", f"drive still {state} after a disable over SDO")
+            raise DeviceFaultError("drive", f"drive still {state} after a disable over SDO ({why})")
 
     def close(self) -> None:
         self.driver.close()
@@ -175,6 +186,8 @@ class DriveAdapter:
             raise DeviceSilentError("drive", str(exc)) from exc
         except DeviceError as exc:
             raise DeviceFaultError("drive", str(exc)) from exc
+        except can.CanError as exc:  # the bus refused a frame: the drive cannot be reached
+            raise DeviceSilentError("drive", f"CAN: {exc}") from exc
         except Exception as exc:
             if type(exc).__name__.startswith("Sdo"):
                 raise DeviceSilentError("drive", f"SDO: {exc}") from exc

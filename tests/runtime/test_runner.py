@@ -1071,3 +1071,24 @@ def test_a_log_short_of_room_ends_the_run_with_a_controlled_unload_and_keeps_rec
     assert "controlled unload" in safe_event(outcome).message, "the loop was sound: unloaded"
     assert log in runner.sinks and log.blocks > 1, "the ending was still recorded"
     assert_safe(fake)
+
+
+def test_a_drive_whose_cyclic_exchange_breaks_is_still_disabled_and_left_unconfirmed() -> None:
+    fake = FakeStand(STAND)
+    sync = fake.drive.sync
+
+    def breaking() -> DriveReading:
+        if fake.clock[0] >= 1.0:
+            raise RuntimeError("PDO mapping lost")
+        return sync()
+
+    fake.drive.sync = breaking  # type: ignore[method-assign]
+    command = MotorCommand("velocity", Hold(2.0, 3.0))
+    plan = Plan("test", (Step("spin", StepKind.PROFILE, motor=command),))
+    outcome = Runner(fake, STAND, plan, options()).execute()
+    assert outcome.status == "aborted" and not outcome.safe_confirmed
+    assert "not confirmed: drive disabled (its stop could not be followed" in (
+        safe_event(outcome).message
+    )
+    assert not fake.drive.enabled, "disabled all the same"
+    assert_safe(fake)
