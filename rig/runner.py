@@ -397,6 +397,8 @@ class Runner:
         #: disabled, so a drive that falls silent or faults is found in any plan, and the
         #: drive's channels in the log are readings. The safe-state procedure takes it over.
         self._drive_idle_watch = False
+        #: This tick's drive values are readings (the drive is cycled), else not known.
+        self._drive_watched = False
         #: The drive's failure ended the run; the tick no longer cycles it.
         self._drive_lost = False
         #: That drive was enabled and still answers: it is stopping its motor by itself.
@@ -971,7 +973,8 @@ class Runner:
         low[:n_analog] = values.min(axis=0)
         high[:n_analog] = values.max(axis=0)
         self._last_values[:n_analog] = values[-1]
-        if self._ticks % self._can_every == 0 and (self._motor.enabled or self._drive_idle_watch):
+        self._drive_watched = self._motor.enabled or self._drive_idle_watch
+        if self._ticks % self._can_every == 0 and self._drive_watched:
             self._read_drive()
         self._derived_values()
         low[n_analog:] = self._last_values[n_analog:]
@@ -1338,9 +1341,11 @@ class Runner:
                 motor.target / (2 * math.pi) if motor.mode == "velocity" else math.nan,
                 motor.target / (2 * math.pi) if motor.mode == "position" else math.nan,
                 motor.target if motor.mode == "torque" else math.nan,
-                drive.current_a,
-                drive.motor_speed_rad_s,
-                drive.armature_voltage_v,
+                *(
+                    (drive.current_a, drive.motor_speed_rad_s, drive.armature_voltage_v)
+                    if self._drive_watched
+                    else (math.nan, math.nan, math.nan)
+                ),
                 load_torque * self._load_torque_to_nm,
                 -1.0 if self._current_step is None else float(self._current_step.index),
                 float(_STATE_CODE[self.machine.state]),
@@ -1363,8 +1368,11 @@ class Runner:
             )
         if self._ticks % self._can_every == 0:
             offset = len(self.analog_names)
+            # a drive no longer read (disabled at the end) is not known: NaN, not its last value
             self._drive_rows.append(
                 self._last_values[offset : offset + len(self.drive_names)].copy()
+                if self._drive_watched
+                else np.full(len(self.drive_names), np.nan)
             )
         if len(self._control_rows) >= HANDOFF_TICKS:
             self._handoff()

@@ -258,14 +258,19 @@ def read_rig_log(path: str | Path) -> MotorRecord:
     if stop - first < 2:
         what = "the stretch the on-line monitor ran" if stretches else "the motor series"
         raise RigInputError(f"{path}: {what} holds {stop - first} samples, need at least 2")
+    # what is estimated must be readings: outside it (a drive switched off) the log holds NaN
+    used = {
+        field_name: _finite(path, name, signals[field_name][first:stop], first)
+        for name, (field_name, _) in LOG_SIGNALS.items()
+    }
     return MotorRecord(
         source=str(path),
         t0_s=t0_s + first * dt_s,
         dt_s=dt_s,
-        current_a=signals["current_a"][first:stop],
-        speed_rad_s=signals["speed_rad_s"][first:stop],
-        voltage_v=signals["voltage_v"][first:stop],
-        load_torque_nm=signals["load_torque_nm"][first:stop],
+        current_a=used["current_a"],
+        speed_rad_s=used["speed_rad_s"],
+        voltage_v=used["voltage_v"],
+        load_torque_nm=used["load_torque_nm"],
         stand_toml=stand_toml,
         notes=notes,
     )
@@ -330,9 +335,13 @@ def _in_unit(path: Path, name: str, dataset: h5py.Dataset, unit: str) -> FloatAr
         raise RigInputError(
             f"{path}: {name} is in {declared!r}, which does not convert to {unit!r}"
         ) from exc
-    values = np.asarray(dataset[()], dtype=np.float64) * factor
+    return np.asarray(dataset[()], dtype=np.float64) * factor
+
+
+def _finite(path: Path, name: str, values: FloatArray, offset: int = 0) -> FloatArray:
+    """`values` if every one is finite, else an input error naming the first sample that is not."""
     if not np.all(np.isfinite(values)):
-        first = int(np.argmax(~np.isfinite(values)))
+        first = offset + int(np.argmax(~np.isfinite(values)))
         raise RigInputError(f"{path}: {name} holds a non-finite value at sample {first}")
     return values
 
