@@ -13,7 +13,7 @@ import pytest
 
 from rig.config import load_stand, parse_stand
 from rig.record import LogShortOfRoomError
-from rig.runner import Event, Runner, RunOptions, RunOutcome
+from rig.runner import CONTROL_COLUMNS, Event, Runner, RunOptions, RunOutcome
 from rig.sequence import (
     CheckResult,
     MotorCommand,
@@ -1092,3 +1092,36 @@ def test_a_drive_whose_cyclic_exchange_breaks_is_still_disabled_and_left_unconfi
     )
     assert not fake.drive.enabled, "disabled all the same"
     assert_safe(fake)
+
+
+def test_drive_values_after_the_drive_is_disabled_are_unknown_not_held() -> None:
+    class Blocks:
+        essential = True
+
+        def __init__(self) -> None:
+            self.drive: list[np.ndarray] = []
+            self.control: list[np.ndarray] = []
+
+        def append(self, group: str, values: np.ndarray, raw: object = None) -> None:
+            if group in ("drive", "control"):
+                getattr(self, group).append(values)
+
+        def event(self, *args: object) -> None:
+            pass
+
+        def step_started(self, *args: object) -> None:
+            pass
+
+        def step_finished(self, *args: object) -> None:
+            pass
+
+    fake = FakeStand(STAND)
+    runner = Runner(fake, STAND, ramp_hold_plan(), options())
+    blocks = Blocks()
+    runner.sinks.append(blocks)
+    assert runner.execute().status == "completed"
+    drive, control = np.vstack(blocks.drive), np.vstack(blocks.control)
+    assert np.isfinite(drive[0]).all(), "read while the run went on"
+    assert np.isnan(drive[-1]).all(), "not read once disabled at the end"
+    current = [name for name, _ in CONTROL_COLUMNS].index("motor_current")
+    assert np.isnan(control[-1, current]) and np.isfinite(control[0, current])
