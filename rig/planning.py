@@ -39,6 +39,8 @@ class RunRequest:
     realtime: bool = False
     view: bool = False
     yes: bool = False
+    #: Who runs the test, for the log; None is the login running the program.
+    operator: str | None = None
 
 
 @dataclass

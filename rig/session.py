@@ -286,7 +286,7 @@ def _new_log(
             seed=request.seed,
             software_version=__version__,
             stand=prepared.stand.stand.name,
-            operator=os.environ.get("USER", ""),
+            operator=os.environ.get("USER", "") if request.operator is None else request.operator,
             stand_toml=prepared.stand.text,
             params_toml=prepared.params.to_toml(),
             panels=panels,

@@ -57,6 +57,7 @@ def request_from(args: argparse.Namespace) -> RunRequest:
         realtime=getattr(args, "realtime", False),
         view=getattr(args, "view", False),
         yes=getattr(args, "yes", False),
+        operator=getattr(args, "operator", None),
     )
 
 

@@ -22,6 +22,14 @@ def seed(text: str) -> int:
     return value
 
 
+def operator_name(text: str) -> str:
+    """An operator's name for the log: one line of printable text."""
+    name = text.strip()
+    if not name or not name.isprintable():
+        raise argparse.ArgumentTypeError(f"expected a name on one line, got {text!r}")
+    return name
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add `run` and `demo`."""
     run_parser = subparsers.add_parser(
@@ -57,6 +65,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     run_parser.add_argument("--view", action="store_true", help="spawn the Rerun viewer")
     run_parser.add_argument("--yes", action="store_true", help="answer operator gates with yes")
+    run_parser.add_argument(
+        "--operator",
+        type=operator_name,
+        metavar="NAME",
+        help="who runs the test, recorded in the log (default: the login, $USER)",
+    )
     run_parser.set_defaults(handler=lazy("rig.cli.run_handlers", "run"))
     demo = subparsers.add_parser("demo", help="dry-run a representative experiment end to end")
     demo.add_argument("--out", default="runs", metavar="DIR", help="where logs go (./runs)")

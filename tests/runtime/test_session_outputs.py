@@ -27,6 +27,7 @@ from experiments import load_tracking
 from experiments.common import ExperimentDefinition
 from rig import registry
 from rig.backends import hardware
+from rig.cli import main
 from rig.config import load_stand
 from rig.errors import RigInputError
 from rig.live.view import LiveView
@@ -351,3 +352,17 @@ def test_a_run_is_refused_where_a_log_has_no_room(
     with pytest.raises(RigInputError, match=r"--out .*: 3 MB of room for the log .*least 134 MB"):
         short_run(out)
     assert not out.exists()
+
+
+def test_the_operator_named_on_the_command_line_is_the_log_s(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("USER", "rigbox")
+    arguments = ["run", "load_tracking", "--yes", "--json", "--out", str(tmp_path)]
+    overrides = [part for value in SHORT for part in ("--set", value)]
+    assert main([*arguments, *overrides, "--operator", "J. Smith"]) == 0
+    log = json.loads(capsys.readouterr().out)["log"]
+    with h5py.File(log, "r") as handle:
+        assert handle.attrs["operator"] == "J. Smith"
+    assert main([*arguments, *overrides, "--operator", "two\nlines"]) == 2
+    assert "expected a name on one line" in capsys.readouterr().err
