@@ -1198,6 +1198,13 @@ def _consistency_problems(config: StandConfig, with_files: bool) -> list[tuple[s
     stiff = config.stiff_arm
     if stiff.inner_diameter_m >= stiff.outer_diameter_m:
         add("stiff_arm.inner_diameter", "must be smaller than the outer diameter")
+    if stiff.cone_height_m / stiff.thickness_m >= math.sqrt(2):
+        add(
+            "stiff_arm.cone_height",
+            f"is {stiff.cone_height_m / stiff.thickness_m:.3g} times the thickness; below"
+            " √2 (1.414) a disc's force rises with its deflection all the way to flat, as a"
+            " stack loaded under force control must",
+        )
     pump = config.hydraulics.pump
     if pump.pressure_switch_pa >= pump.relief_pressure_pa:
         add("hydraulics.pump.pressure_switch", "must be below the relief pressure")

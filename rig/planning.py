@@ -9,6 +9,7 @@ hardware; `rig run` also refuses gates nobody can answer.
 from __future__ import annotations
 
 import sys
+import sysconfig
 import traceback
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -131,12 +132,23 @@ def _experiment_checks(
 
 
 def _failure(exc: Exception) -> str:
-    """An exception in experiment code, with the line of that code it came from: one line."""
+    """An exception in experiment code, with the line of that code it came from: one line.
+
+    The line is the innermost one outside rig itself, the standard library and
+    the installed libraries (numpy's own line says little about the plan).
+    """
     rig_package = Path(__file__).resolve().parent
-    frames = [
-        frame
-        for frame in traceback.extract_tb(exc.__traceback__)
-        if not Path(frame.filename).resolve().is_relative_to(rig_package)
+    libraries = [
+        Path(folder).resolve() for key, folder in sysconfig.get_paths().items() if "lib" in key
+    ]
+
+    def outside(frame: traceback.FrameSummary, folders: list[Path]) -> bool:
+        return not any(Path(frame.filename).resolve().is_relative_to(f) for f in folders)
+
+    every = traceback.extract_tb(exc.__traceback__)
+    # a lab package installed among the libraries is found by the second pass
+    frames = [frame for frame in every if outside(frame, [rig_package, *libraries])] or [
+        frame for frame in every if outside(frame, [rig_package])
     ]
     where = f" ({Path(frames[-1].filename).name}:{frames[-1].lineno})" if frames else ""
     return f"{type(exc).__name__}: {exc}{where}"

@@ -399,6 +399,8 @@ class Runner:
         self._drive_idle_watch = False
         #: This tick's drive values are readings (the drive is cycled), else not known.
         self._drive_watched = False
+        #: The safe-state procedure reads a drive that stops by itself, beside the tick.
+        self._watching_stop = False
         #: The drive's failure ended the run; the tick no longer cycles it.
         self._drive_lost = False
         #: That drive was enabled and still answers: it is stopping its motor by itself.
@@ -973,8 +975,10 @@ class Runner:
         low[:n_analog] = values.min(axis=0)
         high[:n_analog] = values.max(axis=0)
         self._last_values[:n_analog] = values[-1]
-        self._drive_watched = self._motor.enabled or self._drive_idle_watch
-        if self._ticks % self._can_every == 0 and self._drive_watched:
+        cycled = self._motor.enabled or self._drive_idle_watch
+        # a drive stopping by itself is read by the procedure watching it, not by the tick
+        self._drive_watched = cycled or self._watching_stop
+        if self._ticks % self._can_every == 0 and cycled:
             self._read_drive()
         self._derived_values()
         low[n_analog:] = self._last_values[n_analog:]
@@ -1378,49 +1382,69 @@ class Runner:
             self._handoff()
 
     def _handoff(self, force: bool = False) -> None:
+        """Every gathered block to every sink; then the first essential sink's failure, if any.
+
+        Each group's rows are taken before any sink sees them, so a failure
+        neither hands a block over twice nor keeps the other groups back.
+        """
         if not self._control_rows and not force:
             return
         if self.monitor is not None and self._health_inputs:
             self._health_rows.append(self._assess_health(self.monitor))
+        blocks: list[tuple[str, np.ndarray, np.ndarray | None]] = []
         if self._analog_values:
-            values, raw = np.vstack(self._analog_values), np.vstack(self._analog_raw)
+            blocks.append(("analog", np.vstack(self._analog_values), np.vstack(self._analog_raw)))
             self._analog_values.clear()
             self._analog_raw.clear()
-            for sink in list(self.sinks):
-                self._append_to(sink, "analog", values, raw)
         for group, rows in (
             ("control", self._control_rows),
             ("drive", self._drive_rows),
             ("health", self._health_rows),
         ):
             if rows:
-                block = np.vstack(rows)
-                for sink in list(self.sinks):
-                    self._append_to(sink, group, block)
+                blocks.append((group, np.vstack(rows), None))
                 rows.clear()
+        ending: _StopRunError | None = None
+        for group, values, raw in blocks:
+            for sink in list(self.sinks):
+                failure = self._append_to(sink, group, values, raw)
+                ending = ending or failure
+        if ending is not None:
+            raise ending
 
     def _append_to(
         self, sink: Sink, group: str, values: np.ndarray, raw: np.ndarray | None = None
-    ) -> None:
-        """Hand a block to one sink; a sink that is not essential and fails is dropped."""
+    ) -> _StopRunError | None:
+        """Hand a block to one sink; what its failure means for the run, if it failed.
+
+        The live view (not essential) is dropped. The log ends the run, which
+        is unloaded under control since the loop itself is sound; a log that
+        can take nothing more is let go, one short of room keeps the ending.
+        Once the stand is being made safe, nothing ends the procedure: the
+        failure is only noted.
+        """
         try:
             sink.append(group, values, raw)
         except Exception as exc:
-            if getattr(sink, "essential", True):
-                # the loop is sound, only the record is not: unload under control; a sink
-                # that can take nothing more is let go, one short of room keeps the ending
-                if getattr(sink, "failed", True):
-                    self.sinks.remove(sink)
-                raise _StopRunError(
-                    "aborted", f"the log cannot go on: {exc}", False, "recording"
-                ) from exc
-            self.sinks.remove(sink)
-            self._event(
-                "warning",
-                "live-view",
-                "runner",
-                f"the live view stopped ({type(exc).__name__}: {exc}); the log has the whole run",
-            )
+            if not getattr(sink, "essential", True):
+                self.sinks.remove(sink)
+                self._event(
+                    "warning",
+                    "live-view",
+                    "runner",
+                    f"the live view stopped ({type(exc).__name__}: {exc}); the log has the"
+                    " whole run",
+                )
+                return None
+            if getattr(sink, "failed", True):
+                self.sinks.remove(sink)
+            if self.machine.state not in (RunState.RUNNING, RunState.HOLDING, RunState.IDLE):
+                self._event("error", "recording", "runner", f"the log cannot go on: {exc}")
+                return None
+            ending = _StopRunError("aborted", f"the log cannot go on: {exc}", False, "recording")
+            ending.__cause__ = exc
+            return ending
+        return None
 
     def _assess_health(self, monitor: Monitor) -> np.ndarray:
         """Run the monitor over the ticks gathered since the last hand-off, one row per tick.
@@ -1506,6 +1530,8 @@ class Runner:
         """
         if self.options.yes and not force_prompt:
             return True
+        if not force_prompt:
+            self._poll_requests()  # a hold already due is held (and asked about) first
         answered = threading.Event()
         result: list[bool] = []
 
@@ -1769,13 +1795,15 @@ class Runner:
             for _ in self._within_safe_state_time():
                 self._safing_tick(control=False)
                 if self._blind:
-                    self._drive = self.io.drive.sync()
+                    self._read_stopping_drive()
                     self.io.drive.send(self._motor.target)
                 if abs(self._drive.screw_speed_rev_s) < STOPPED_SPEED_REV_S:
                     break
 
-        self._disabled_after(quick_stop)
-        self._motor.enabled = False
+        try:
+            self._disabled_after(quick_stop)
+        finally:
+            self._motor.enabled = False  # however it ended, the tick no longer cycles the drive
 
     def _disabled_after(self, stop: Callable[[], None]) -> None:
         """`stop` the drive, then disable it, even when the stop could not be followed.
@@ -1788,9 +1816,7 @@ class Runner:
             stop()
         except Exception as exc:
             self.io.drive.disable()
-            raise _SafingError(
-                f"its stop could not be followed ({exc}); it was disabled without"
-            ) from exc
+            raise _SafingError(f"{exc}; disabled without being seen to stop") from exc
         self.io.drive.disable()
 
     def _watch_drive_stop(self) -> None:
@@ -1800,19 +1826,28 @@ class Runner:
         the drive back towards OPERATION ENABLED.
         """
         self.io.drive.quick_stop()
-        for tick in self._within_safe_state_time():
-            self._safing_tick(control=False)
-            if tick % self._can_every:
-                continue
-            self._drive = self.io.drive.sync()
-            self._log_emergencies()
-            if self._drive.state not in DRIVE_STOPPING_STATES:
-                return
-            self.io.drive.send(self._motor.target)
+        self._watching_stop = True
+        try:
+            for tick in self._within_safe_state_time():
+                self._safing_tick(control=False)
+                if tick % self._can_every:
+                    continue
+                self._read_stopping_drive()
+                self._log_emergencies()
+                if self._drive.state not in DRIVE_STOPPING_STATES:
+                    return
+                self.io.drive.send(self._motor.target)
+        finally:
+            self._watching_stop = False
         raise _SafingError(
             f"the drive was still {self._drive.state}"
             f" after {self.stand.safety.safe_state_timeout_s:g} s"
         )
+
+    def _read_stopping_drive(self) -> None:
+        """A reading of a drive the procedure watches stop: recorded, as the tick's are."""
+        self._drive = self.io.drive.sync()
+        self._drive_values()
 
     def _wait_vented(self) -> None:
         """Wait until the pressure switch shows the supply vented, within the safe-state time."""

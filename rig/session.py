@@ -163,23 +163,29 @@ def run(
             f" ({type(exc).__name__}: {exc})"
         ) from exc
     with contextlib.ExitStack() as ending:
+        close_stand = _once(io.close)
+        ending.callback(close_stand)  # on every way out, a Ctrl-C during the set-up too
         try:
-            runner, groups = _set_up(io, request, prepared, progress)
-        except Exception as exc:  # nothing has moved: the stand config cannot be run
-            io.close()
-            _remove_folders(created)
-            if isinstance(exc, RigInputError):
-                raise
-            raise RigInputError(
-                f"{stand.source}: the run cannot be set up from it ({type(exc).__name__}: {exc})"
-            ) from exc
-        for problem in _panel_problems(prepared, groups):
-            prepared.check.warnings.append(problem)  # logged with the preview's warnings
-            if warn is not None:
-                warn(problem)
-        signals = ending.enter_context(_signals_to(runner))
-        try:
+            try:
+                runner, groups = _set_up(io, request, prepared, progress)
+            except Exception as exc:  # nothing has moved: the stand config cannot be run
+                if isinstance(exc, RigInputError):
+                    raise
+                raise RigInputError(
+                    f"{stand.source}: the run cannot be set up from it"
+                    f" ({type(exc).__name__}: {exc})"
+                ) from exc
+            for problem in _panel_problems(prepared, groups):
+                prepared.check.warnings.append(problem)  # logged with the preview's warnings
+                if warn is not None:
+                    warn(problem)
+            signals = ending.enter_context(_signals_to(runner))
             run_id, log_path, rrd_path, recorder = _new_log(out_dir, request, prepared, groups)
+        except BaseException:
+            close_stand()
+            _remove_folders(created)  # no log was made: a refused run leaves nothing behind
+            raise
+        try:
             live: LiveView | None = None
             try:
                 live = _live_view(rrd_path, run_id, groups, _panels(prepared), request.view)
@@ -205,7 +211,7 @@ def run(
             outcome.events[:0] = before_the_run
             recording_error = _close_outputs(recorder, live, outcome.status, outcome.events)
         finally:
-            io.close()
+            close_stand()
         signals.phase = "analysis"  # from here a signal ends the analysis, not the run
         if signals.late is not None:
             recording_error = recording_error or f"{signals.late} as the log was being closed"
@@ -238,6 +244,19 @@ def run(
             "safe_confirmed": outcome.safe_confirmed,
         },
     )
+
+
+def _once(action: Callable[[], None]) -> Callable[[], None]:
+    """`action`, done the first time the result is called and never again."""
+    done = False
+
+    def once() -> None:
+        nonlocal done
+        if not done:
+            done = True
+            action()
+
+    return once
 
 
 def _set_up(

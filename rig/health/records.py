@@ -255,6 +255,17 @@ def read_rig_log(path: str | Path) -> MotorRecord:
                 f"the on-line monitor ran from {ran}, with the drive on; estimated over that"
                 " stretch, as on line"
             )
+    elif shortest:
+        # no on-line trace to follow: the first stretch where the drive was read (the log
+        # holds NaN where it was not, as after its disable at the end of the run)
+        read = np.all([np.isfinite(array[:shortest]) for array in signals.values()], axis=0)
+        readings = _stretches(read)
+        if readings and readings[0] != (0, shortest):
+            first, stop = readings[0]
+            notes.append(
+                f"the motor series hold readings from {t0_s + first * dt_s:.3f} s to"
+                f" {t0_s + (stop - 1) * dt_s:.3f} s; estimated over that stretch"
+            )
     if stop - first < 2:
         what = "the stretch the on-line monitor ran" if stretches else "the motor series"
         raise RigInputError(f"{path}: {what} holds {stop - first} samples, need at least 2")

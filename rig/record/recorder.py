@@ -385,7 +385,10 @@ class RunRecorder:
         """After a flush: note when the log's room falls below the margin (writer thread)."""
         if self._short_of_room is not None:
             return
-        room = room_bytes(self.path.parent, self.path)
+        try:
+            room = room_bytes(self.path.parent, self.path)
+        except OSError:  # a file system that will not say now: asked again at the next flush
+            return
         if room < self._min_room_bytes:
             self._short_of_room = (
                 f"the log has {room / 1e6:.0f} MB of room left (disk space or file-size"

@@ -187,6 +187,11 @@ CASES: list[tuple[str, Mutation, str]] = [
     ),
     ("units-empty", _set("channels.thrust_rod.units", ""), "channels.thrust_rod.units"),
     (
+        "stiff-arm-discs-that-snap-through",
+        _set("stiff_arm.cone_height", "18 mm"),
+        "stiff_arm.cone_height: is 1.5 times the thickness",
+    ),
+    (
         "an-output-on-an-input-port",
         _set("digital.spare", {"device": "aio", "port": "B", "bit": 5, "direction": "out"}),
         "digital.spare.direction: 'out' on port B, where digital.estop_chain is 'in'",

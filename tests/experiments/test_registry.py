@@ -6,6 +6,7 @@ import json
 from importlib.metadata import EntryPoint, entry_points
 from typing import Any
 
+import numpy as np
 import pytest
 
 from experiments import load_tracking
@@ -78,6 +79,18 @@ def test_a_plan_that_cannot_be_built_is_refused_in_one_line_naming_where(
     assert "experiment 'lab' could not build its plan from these parameters: KeyError" in line
     assert "test_registry.py:" in line
     assert json.loads(shown.out)["ok"] is False
+
+
+def test_a_plan_that_fails_inside_a_library_names_the_experiment_s_line(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    def build_plan(params: Any, stand: Any) -> Any:
+        return np.linspace(0.0, 1.0, -1)
+
+    _lab_experiment(monkeypatch, build_plan=build_plan)
+    assert main(["preview", "lab"]) == 2
+    [line] = capsys.readouterr().err.splitlines()
+    assert "ValueError" in line and "test_registry.py:" in line and "function_base" not in line
 
 
 def test_checks_that_return_something_else_than_violations_are_refused(

@@ -287,3 +287,17 @@ def test_a_monitored_stretch_too_short_is_refused(
     log = write_rig_log(tmp_path / "run.h5", seed_run)
     _with_monitor_trace(log, slice(50, 51), seed_run.measurements.shape[0])
     expect_input_error(capsys, [str(log)], "the stretch the on-line monitor ran holds 1 samples")
+
+
+def test_a_rig_log_without_a_monitor_trace_is_estimated_where_the_drive_was_read(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], seed_run: Scenario
+) -> None:
+    """After its disable at the end of a run the log holds NaN for the drive, not readings."""
+    log = write_rig_log(tmp_path / "run.h5", seed_run)
+    samples = seed_run.measurements.shape[0]
+    with h5py.File(log, "r+") as f:
+        for name in ("control/motor_current", "control/motor_speed", "control/motor_voltage"):
+            f[name][samples - 200 :] = np.nan
+    summary = estimate_json(capsys, str(log))
+    assert summary["samples"] == samples - 200
+    assert any("the motor series hold readings from" in note for note in summary["notes"])

@@ -1087,7 +1087,7 @@ def test_a_drive_whose_cyclic_exchange_breaks_is_still_disabled_and_left_unconfi
     plan = Plan("test", (Step("spin", StepKind.PROFILE, motor=command),))
     outcome = Runner(fake, STAND, plan, options()).execute()
     assert outcome.status == "aborted" and not outcome.safe_confirmed
-    assert "not confirmed: drive disabled (its stop could not be followed" in (
+    assert "not confirmed: drive disabled (PDO mapping lost; disabled without being seen to" in (
         safe_event(outcome).message
     )
     assert not fake.drive.enabled, "disabled all the same"
@@ -1125,3 +1125,130 @@ def test_drive_values_after_the_drive_is_disabled_are_unknown_not_held() -> None
     assert np.isnan(drive[-1]).all(), "not read once disabled at the end"
     current = [name for name, _ in CONTROL_COLUMNS].index("motor_current")
     assert np.isnan(control[-1, current]) and np.isfinite(control[0, current])
+
+
+class NoteSink:
+    """Counts the rows each group hands over; `fail` decides when one append raises instead."""
+
+    essential, failed = True, False
+
+    def __init__(self, fail: Callable[[str], Exception | None] = lambda group: None) -> None:
+        self.rows: dict[str, int] = {}
+        self.fail = fail
+        self.started: list[str] = []
+        self.on_step: Callable[[str], None] = lambda name: None
+
+    def append(self, group: str, values: np.ndarray, raw: object = None) -> None:
+        self.rows[group] = self.rows.get(group, 0) + len(values)
+        error = self.fail(group)
+        if error is not None:
+            raise error
+
+    def event(self, *args: object) -> None:
+        pass
+
+    def step_started(self, index: int, name: str, kind: str, t_start_s: float) -> None:
+        self.started.append(name)
+        self.on_step(name)
+
+    def step_finished(self, *args: object) -> None:
+        pass
+
+
+def test_a_log_short_of_room_while_safing_does_not_cut_the_unload_short() -> None:
+    fake = FakeStand(STAND)
+    runner = Runner(fake, STAND, ramp_hold_plan(), options())
+    said = {"yet": False}
+
+    def short_once_safing(group: str) -> Exception | None:
+        if runner.machine.state.name == "SAFING" and not said["yet"]:
+            said["yet"] = True
+            return LogShortOfRoomError("the log has 50 MB of room left")
+        return None
+
+    runner.sinks.append(NoteSink(short_once_safing))
+    terminated_at(fake, runner, 1.5)
+    outcome = runner.execute()
+    assert said["yet"]
+    assert outcome.safe_confirmed and "controlled unload" in safe_event(outcome).message
+    assert any("the log cannot go on" in event.message for event in outcome.events)
+    assert_safe(fake)
+
+
+def test_a_hand_off_a_sink_refuses_is_neither_given_twice_nor_kept_from_the_others() -> None:
+    fake = FakeStand(STAND)
+    reads = {"n": 0}
+    read_block = fake.read_block
+
+    def counting():  # type: ignore[no-untyped-def]
+        reads["n"] += 1
+        return read_block()
+
+    fake.read_block = counting  # type: ignore[method-assign]
+    runner = Runner(fake, STAND, ramp_hold_plan(), options())
+    said = {"yet": False}
+
+    def short_on_the_drive(group: str) -> Exception | None:
+        if group == "drive" and fake.force_n > 10_000 * LBF and not said["yet"]:
+            said["yet"] = True
+            return LogShortOfRoomError("the log has 50 MB of room left")
+        return None
+
+    refusing, other = NoteSink(short_on_the_drive), NoteSink()
+    runner.sinks.extend([refusing, other])
+    outcome = runner.execute()
+    assert outcome.status == "aborted" and said["yet"]
+    # the CAN cycle is the control tick here: one control and one drive row per tick
+    for group in ("control", "drive"):
+        assert other.rows[group] == refusing.rows[group] == reads["n"], f"{group}: each tick once"
+
+
+def test_a_hold_already_due_as_a_gate_opens_is_held_and_asked_about_first() -> None:
+    """A hold limit met on a step's last tick: the gate after it holds, then asks its question."""
+    fake = FakeStand(STAND)
+    fake.operator.answers = [True, True]
+    plan = Plan("test", (hold("rest", "large", "force", 0.0, 0.2), gate("about to push", "Push?")))
+    runner = Runner(fake, STAND, plan, options(yes=False))
+    sink = NoteSink()
+
+    def limit_met_as_the_gate_begins(name: str) -> None:
+        if name == "about to push":
+            runner._hold_reason = "pressure_supply reached 2700 psi"
+
+    sink.on_step = limit_met_as_the_gate_begins
+    runner.sinks.append(sink)
+    outcome = runner.execute()
+    assert outcome.status == "completed", outcome.cause
+    assert "held on a limit" in fake.operator.asked[0] and fake.operator.asked[1] == "Push?"
+
+
+class ControlRows(NoteSink):
+    """Keeps the control rows handed over, besides counting them."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.control: list[np.ndarray] = []
+
+    def append(self, group: str, values: np.ndarray, raw: object = None) -> None:
+        super().append(group, values, raw)
+        if group == "control":
+            self.control.append(values)
+
+
+def test_a_drive_watched_stopping_by_itself_is_recorded_and_then_no_longer_cycled() -> None:
+    """Its readings while the procedure watches it stop are kept, not written as unknown."""
+    fake = FakeStand(STAND)
+    fake.drive.own_stop_at_s = 1.0
+    spin = Step("spin", StepKind.HOLD, motor=MotorCommand("velocity", Hold(20.0, 3.0)))
+    runner = Runner(fake, STAND, Plan("test", (spin,)), options())
+    rows = ControlRows()
+    runner.sinks.append(rows)
+    outcome = runner.execute()
+    assert outcome.status == "tripped"
+    control = np.vstack(rows.control)
+    speed = control[:, [name for name, _ in CONTROL_COLUMNS].index("motor_speed")]
+    stopping = control[:, [name for name, _ in CONTROL_COLUMNS].index("run_state")] == 4
+    watched = speed[stopping]
+    assert np.isfinite(watched[1 : len(watched) // 2]).all(), "read while it stopped"
+    assert np.nanmax(np.abs(watched)) > 1.0, "the stop is in the record, from speed"
+    assert not runner._motor.enabled
