@@ -82,26 +82,61 @@ def plot_log(
 
 
 def _panels(log: RunLog, channels: Sequence[str] | None) -> list[tuple[str, list[SeriesInfo]]]:
-    """Command vs feedback first; then the chosen series by units, or the recorded panels."""
+    """The series chosen, each once; or command vs feedback, then the recorded panels.
+
+    Chosen series (`--channels`) are drawn and nothing else: a command and
+    its feedback that are both chosen share a panel, the rest go by units.
+    """
+    if channels:
+        return _chosen_panels(log.resolve(channels))
     panels = _loop_panels(log)
     shown = {info.path for _, members in panels for info in members}
-    if not channels and (stored := log.panels()):
+    if stored := log.panels():
         for panel in stored:
             members = [log.series[name] for name in panel.series if name in log.series]
             members = [info for info in members if info.path not in shown]
             if members and panel.title != LOOP_TITLE:
                 panels.append((panel.title, members))
         return panels
-    chosen = (
-        log.resolve(channels)
-        if channels
-        else [info for info in log.series.values() if info.kind == "channels"]
-    )
+    return panels + _by_units([info for info in log.series.values() if info.kind == "channels"])
+
+
+def _chosen_panels(chosen: list[SeriesInfo]) -> list[tuple[str, list[SeriesInfo]]]:
+    """Each chosen command with its chosen feedback first, then the others by units."""
+    unique = list({info.path: info for info in chosen}.values())
+    by_path = {info.path: info for info in unique}
+    panels: list[tuple[str, list[SeriesInfo]]] = []
+    paired: set[str] = set()
+    for info in unique:
+        loop = _loop_of(info)
+        feedback = by_path.get(loop[1]) if loop is not None else None
+        if loop is not None and feedback is not None:
+            panels.append((_loop_title(loop[0]), [info, feedback]))
+            paired |= {info.path, feedback.path}
+    return panels + _by_units([info for info in unique if info.path not in paired])
+
+
+def _loop_of(info: SeriesInfo) -> tuple[str, str] | None:
+    """(quantity, feedback path) of a loop's command series, or None for any other series."""
+    if info.kind != "control":
+        return None
+    if info.name == "setpoint":
+        return "", "control/feedback"
+    if info.name.endswith("_command"):
+        quantity = info.name.removesuffix("_command")
+        return quantity, f"control/{quantity}_feedback"
+    return None
+
+
+def _loop_title(quantity: str) -> str:
+    return f"{LOOP_TITLE} ({quantity})" if quantity else LOOP_TITLE
+
+
+def _by_units(series: list[SeriesInfo]) -> list[tuple[str, list[SeriesInfo]]]:
     by_units: dict[str, list[SeriesInfo]] = {}
-    for info in chosen:
+    for info in series:
         by_units.setdefault(info.units, []).append(info)
-    panels += [(f"[{units}]" if units else "", members) for units, members in by_units.items()]
-    return panels
+    return [(f"[{units}]" if units else "", members) for units, members in by_units.items()]
 
 
 def _loop_panels(log: RunLog) -> list[tuple[str, list[SeriesInfo]]]:
@@ -111,18 +146,9 @@ def _loop_panels(log: RunLog) -> list[tuple[str, list[SeriesInfo]]]:
     """
     loops: list[tuple[str, list[SeriesInfo]]] = []
     for info in log.series.values():
-        if info.kind != "control":
-            continue
-        if info.name == "setpoint":
-            quantity, feedback = "", "control/feedback"
-        elif info.name.endswith("_command"):
-            quantity = info.name.removesuffix("_command")
-            feedback = f"control/{quantity}_feedback"
-        else:
-            continue
-        if feedback in log.series:
-            title = f"{LOOP_TITLE} ({quantity})" if quantity else LOOP_TITLE
-            loops.append((title, [info, log.series[feedback]]))
+        loop = _loop_of(info)
+        if loop is not None and loop[1] in log.series:
+            loops.append((_loop_title(loop[0]), [info, log.series[loop[1]]]))
     moving = [
         loop
         for loop in loops

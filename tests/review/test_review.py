@@ -102,8 +102,25 @@ def test_plot_writes_a_png(runs_dir: Path, tmp_path: Path, capsys: pytest.Captur
     assert status == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     drawn = json.loads(stdout)
-    assert drawn["panels"][0]["title"] == "Command vs feedback"
+    assert [panel["title"] for panel in drawn["panels"]] == ["[lbf]"], "what was chosen, only"
     assert drawn["from_s"] == 0.5 and drawn["to_s"] == 1.5
+    argv = ["review", "plot", str(runs_dir / "trip.h5"), "-o", str(out), "--json"]
+    status, stdout = _run_cli(argv, capsys)
+    assert json.loads(stdout)["panels"][0]["title"] == "Command vs feedback"
+
+
+def test_a_plot_of_chosen_series_pairs_a_command_with_its_feedback_and_draws_each_once(
+    runs_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    chosen = "thrust_rod,setpoint,feedback,thrust_rod"
+    argv = ["review", "plot", str(runs_dir / "trip.h5"), "--channels", chosen]
+    status, stdout = _run_cli([*argv, "-o", str(tmp_path / "p.png"), "--json"], capsys)
+    assert status == 0
+    panels = [(panel["title"], panel["series"]) for panel in json.loads(stdout)["panels"]]
+    assert panels == [
+        ("Command vs feedback", ["control/setpoint", "control/feedback"]),
+        ("[lbf]", ["channels/thrust_rod"]),
+    ]
 
 
 def test_export_writes_units_in_the_header(runs_dir: Path, tmp_path: Path) -> None:
