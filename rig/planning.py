@@ -8,6 +8,7 @@ hardware; `rig run` also refuses gates nobody can answer.
 
 from __future__ import annotations
 
+import inspect
 import sys
 import sysconfig
 import traceback
@@ -73,7 +74,7 @@ def prepare(request: RunRequest) -> Prepared:
             raise RigInputError(refusal_text(own_violations)) from exc
         raise RigInputError(
             f"experiment {request.experiment!r} could not build its plan from these"
-            f" parameters: {_failure(exc)}"
+            f" parameters: {_failure(exc, getattr(experiment, 'build_plan', None))}"
         ) from exc
     if not isinstance(plan, Plan):
         raise RigInputError(
@@ -118,7 +119,10 @@ def _experiment_checks(
     except RigInputError:
         raise
     except Exception as exc:
-        raise RigInputError(f"experiment {name!r}: its checks failed: {_failure(exc)}") from exc
+        raise RigInputError(
+            f"experiment {name!r}: its checks failed:"
+            f" {_failure(exc, getattr(experiment, 'checks', None))}"
+        ) from exc
     if not isinstance(found, list | tuple) or not all(
         isinstance(getattr(item, "parameter", None), str)
         and isinstance(getattr(item, "message", None), str)
@@ -131,24 +135,27 @@ def _experiment_checks(
     return [Violation(item.parameter, item.message, getattr(item, "step", None)) for item in found]
 
 
-def _failure(exc: Exception) -> str:
+def _failure(exc: Exception, code: Any = None) -> str:
     """An exception in experiment code, with the line of that code it came from: one line.
 
-    The line is the innermost one outside rig itself, the standard library and
-    the installed libraries (numpy's own line says little about the plan).
+    The line is the innermost one in the folder of `code` (the experiment's
+    function that was called), wherever the experiment is installed; failing
+    that, the innermost outside rig itself, the standard library and the
+    installed libraries (numpy's own line says little about the plan).
     """
+    every = traceback.extract_tb(exc.__traceback__)
+    source = inspect.getsourcefile(code) if inspect.isfunction(code) else None
     rig_package = Path(__file__).resolve().parent
     libraries = [
         Path(folder).resolve() for key, folder in sysconfig.get_paths().items() if "lib" in key
     ]
 
-    def outside(frame: traceback.FrameSummary, folders: list[Path]) -> bool:
-        return not any(Path(frame.filename).resolve().is_relative_to(f) for f in folders)
+    def under(frame: traceback.FrameSummary, folders: list[Path]) -> bool:
+        return any(Path(frame.filename).resolve().is_relative_to(f) for f in folders)
 
-    every = traceback.extract_tb(exc.__traceback__)
-    # a lab package installed among the libraries is found by the second pass
-    frames = [frame for frame in every if outside(frame, [rig_package, *libraries])] or [
-        frame for frame in every if outside(frame, [rig_package])
+    own = [Path(source).resolve().parent] if source else []
+    frames = [frame for frame in every if own and under(frame, own)] or [
+        frame for frame in every if not under(frame, [rig_package, *libraries])
     ]
     where = f" ({Path(frames[-1].filename).name}:{frames[-1].lineno})" if frames else ""
     return f"{type(exc).__name__}: {exc}{where}"

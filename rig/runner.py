@@ -1438,7 +1438,7 @@ class Runner:
                 return None
             if getattr(sink, "failed", True):
                 self.sinks.remove(sink)
-            if self.machine.state not in (RunState.RUNNING, RunState.HOLDING, RunState.IDLE):
+            if self.machine.state in (RunState.SAFING, RunState.SAFE, RunState.TRIPPED):
                 self._event("error", "recording", "runner", f"the log cannot go on: {exc}")
                 return None
             ending = _StopRunError("aborted", f"the log cannot go on: {exc}", False, "recording")
@@ -1845,7 +1845,7 @@ class Runner:
         )
 
     def _read_stopping_drive(self) -> None:
-        """A reading of a drive the procedure watches stop: recorded, as the tick's are."""
+        """A reading of a drive the procedure watches stop; the next tick's row records it."""
         self._drive = self.io.drive.sync()
         self._drive_values()
 

@@ -150,9 +150,9 @@ def run(
             faults=prepared.faults,
             realtime=request.realtime,
         )
-    except Exception as exc:
+    except BaseException as exc:  # a Ctrl-C while the devices open leaves nothing either
         _remove_folders(created)
-        if isinstance(exc, RigInputError):
+        if isinstance(exc, RigInputError) or not isinstance(exc, Exception):
             raise
         if isinstance(exc, OSError):
             raise RigInputError(
@@ -182,8 +182,10 @@ def run(
             signals = ending.enter_context(_signals_to(runner))
             run_id, log_path, rrd_path, recorder = _new_log(out_dir, request, prepared, groups)
         except BaseException:
-            close_stand()
-            _remove_folders(created)  # no log was made: a refused run leaves nothing behind
+            try:
+                close_stand()
+            finally:
+                _remove_folders(created)  # no log was made: a refused run leaves nothing behind
             raise
         try:
             live: LiveView | None = None

@@ -7,6 +7,7 @@ import time
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -1243,6 +1244,7 @@ def test_a_drive_watched_stopping_by_itself_is_recorded_and_then_no_longer_cycle
     runner = Runner(fake, STAND, Plan("test", (spin,)), options())
     rows = ControlRows()
     runner.sinks.append(rows)
+    after_disable = cycles_after_the_disable(fake)
     outcome = runner.execute()
     assert outcome.status == "tripped"
     control = np.vstack(rows.control)
@@ -1251,4 +1253,45 @@ def test_a_drive_watched_stopping_by_itself_is_recorded_and_then_no_longer_cycle
     watched = speed[stopping]
     assert np.isfinite(watched[1 : len(watched) // 2]).all(), "read while it stopped"
     assert np.nanmax(np.abs(watched)) > 1.0, "the stop is in the record, from speed"
-    assert not runner._motor.enabled
+    assert after_disable == [], "the drive is no longer cycled once disabled"
+
+
+def cycles_after_the_disable(fake: FakeStand) -> list[str]:
+    """The drive's sync and send calls made after its disable, in order (filled as it runs)."""
+    calls: list[str] = []
+    disabled = {"yet": False}
+    for name in ("sync", "send"):
+        original = getattr(fake.drive, name)
+
+        def noting(*args: object, _name: str = name, _call: Any = original) -> object:
+            if disabled["yet"]:
+                calls.append(_name)
+            return _call(*args)
+
+        setattr(fake.drive, name, noting)
+    disable = fake.drive.disable
+
+    def disabling() -> None:
+        disable()
+        disabled["yet"] = True
+
+    fake.drive.disable = disabling  # type: ignore[method-assign]
+    return calls
+
+
+def test_a_drive_whose_quick_stop_fails_is_disabled_and_no_longer_cycled() -> None:
+    fake = FakeStand(STAND)
+
+    def no_quick_stop() -> None:
+        raise RuntimeError("quick stop refused")
+
+    fake.drive.quick_stop = no_quick_stop  # type: ignore[method-assign]
+    fake.estop_open_at_s = 1.0
+    spin = Step("spin", StepKind.HOLD, motor=MotorCommand("velocity", Hold(20.0, 3.0)))
+    after_disable = cycles_after_the_disable(fake)
+    outcome = Runner(fake, STAND, Plan("test", (spin,)), options()).execute()
+    assert "not confirmed: drive disabled (quick stop refused; disabled without being seen" in (
+        safe_event(outcome).message
+    )
+    assert after_disable == [], "no cycle reaches a drive disabled while the supply vents"
+    assert_safe(fake)
