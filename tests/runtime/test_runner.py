@@ -1039,38 +1039,24 @@ def test_a_live_view_that_fails_to_take_a_block_is_dropped_and_the_run_goes_on()
 
 
 def test_a_log_short_of_room_ends_the_run_with_a_controlled_unload_and_keeps_recording() -> None:
-    class ShortOfRoomLog:
-        """Takes every block, and says once, loaded, that its disk is nearly full."""
+    said = {"yet": False}
 
-        essential, failed = True, False
-
-        def __init__(self) -> None:
-            self.blocks, self.said = 0, False
-
-        def append(self, *args: object) -> None:
-            self.blocks += 1
-            if fake.force_n > 10_000 * LBF and not self.said:
-                self.said = True
-                raise LogShortOfRoomError("the log has 50 MB of room left")
-
-        def event(self, *args: object) -> None:
-            pass
-
-        def step_started(self, *args: object) -> None:
-            pass
-
-        def step_finished(self, *args: object) -> None:
-            pass
+    def short_of_room_once_loaded(group: str) -> Exception | None:
+        """The disk nearly full, said once the load is on."""
+        if fake.force_n > 10_000 * LBF and not said["yet"]:
+            said["yet"] = True
+            return LogShortOfRoomError("the log has 50 MB of room left")
+        return None
 
     fake = FakeStand(STAND)
     runner = Runner(fake, STAND, ramp_hold_plan(), options())
-    log = ShortOfRoomLog()
+    log = NoteSink(short_of_room_once_loaded)
     runner.sinks.append(log)
     outcome = runner.execute()
     assert outcome.status == "aborted"
     assert outcome.cause == "the log cannot go on: the log has 50 MB of room left"
     assert "controlled unload" in safe_event(outcome).message, "the loop was sound: unloaded"
-    assert log in runner.sinks and log.blocks > 1, "the ending was still recorded"
+    assert log in runner.sinks and len(log.blocks["control"]) > 1, "the ending was still recorded"
     assert_safe(fake)
 
 
@@ -1096,32 +1082,12 @@ def test_a_drive_whose_cyclic_exchange_breaks_is_still_disabled_and_left_unconfi
 
 
 def test_drive_values_after_the_drive_is_disabled_are_unknown_not_held() -> None:
-    class Blocks:
-        essential = True
-
-        def __init__(self) -> None:
-            self.drive: list[np.ndarray] = []
-            self.control: list[np.ndarray] = []
-
-        def append(self, group: str, values: np.ndarray, raw: object = None) -> None:
-            if group in ("drive", "control"):
-                getattr(self, group).append(values)
-
-        def event(self, *args: object) -> None:
-            pass
-
-        def step_started(self, *args: object) -> None:
-            pass
-
-        def step_finished(self, *args: object) -> None:
-            pass
-
     fake = FakeStand(STAND)
     runner = Runner(fake, STAND, ramp_hold_plan(), options())
-    blocks = Blocks()
+    blocks = NoteSink()
     runner.sinks.append(blocks)
     assert runner.execute().status == "completed"
-    drive, control = np.vstack(blocks.drive), np.vstack(blocks.control)
+    drive, control = blocks.stacked("drive"), blocks.stacked("control")
     assert np.isfinite(drive[0]).all(), "read while the run went on"
     assert np.isnan(drive[-1]).all(), "not read once disabled at the end"
     current = [name for name, _ in CONTROL_COLUMNS].index("motor_current")
@@ -1129,18 +1095,26 @@ def test_drive_values_after_the_drive_is_disabled_are_unknown_not_held() -> None
 
 
 class NoteSink:
-    """Counts the rows each group hands over; `fail` decides when one append raises instead."""
+    """Keeps the blocks each group hands over; `fail` decides when an append then raises."""
 
     essential, failed = True, False
 
     def __init__(self, fail: Callable[[str], Exception | None] = lambda group: None) -> None:
-        self.rows: dict[str, int] = {}
+        self.blocks: dict[str, list[np.ndarray]] = {}
         self.fail = fail
         self.started: list[str] = []
         self.on_step: Callable[[str], None] = lambda name: None
 
+    @property
+    def rows(self) -> dict[str, int]:
+        """Rows handed over, per group."""
+        return {group: sum(map(len, blocks)) for group, blocks in self.blocks.items()}
+
+    def stacked(self, group: str) -> np.ndarray:
+        return np.vstack(self.blocks[group])
+
     def append(self, group: str, values: np.ndarray, raw: object = None) -> None:
-        self.rows[group] = self.rows.get(group, 0) + len(values)
+        self.blocks.setdefault(group, []).append(values)
         error = self.fail(group)
         if error is not None:
             raise error
@@ -1223,31 +1197,18 @@ def test_a_hold_already_due_as_a_gate_opens_is_held_and_asked_about_first() -> N
     assert "held on a limit" in fake.operator.asked[0] and fake.operator.asked[1] == "Push?"
 
 
-class ControlRows(NoteSink):
-    """Keeps the control rows handed over, besides counting them."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.control: list[np.ndarray] = []
-
-    def append(self, group: str, values: np.ndarray, raw: object = None) -> None:
-        super().append(group, values, raw)
-        if group == "control":
-            self.control.append(values)
-
-
 def test_a_drive_watched_stopping_by_itself_is_recorded_and_then_no_longer_cycled() -> None:
     """Its readings while the procedure watches it stop are kept, not written as unknown."""
     fake = FakeStand(STAND)
     fake.drive.own_stop_at_s = 1.0
     spin = Step("spin", StepKind.HOLD, motor=MotorCommand("velocity", Hold(20.0, 3.0)))
     runner = Runner(fake, STAND, Plan("test", (spin,)), options())
-    rows = ControlRows()
+    rows = NoteSink()
     runner.sinks.append(rows)
     after_disable = cycles_after_the_disable(fake)
     outcome = runner.execute()
     assert outcome.status == "tripped"
-    control = np.vstack(rows.control)
+    control = rows.stacked("control")
     speed = control[:, [name for name, _ in CONTROL_COLUMNS].index("motor_speed")]
     stopping = control[:, [name for name, _ in CONTROL_COLUMNS].index("run_state")] == 4
     watched = speed[stopping]
