@@ -891,6 +891,14 @@ class StandConfig(_Model):
             key=lambda channel: channel.input,
         )
 
+    def conditioned_channels(self) -> list[AnalogChannel]:
+        """The analog channels wired through a signal conditioner's slot (zero, shunt check)."""
+        return [
+            channel
+            for channel in self.channels.values()
+            if channel.conditioner is not None and channel.conditioner_channel is not None
+        ]
+
     def eds_path(self, device: str) -> Path:
         """Absolute path of a CiA 402 device's EDS file."""
         entry = self.devices[device]

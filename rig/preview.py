@@ -245,11 +245,7 @@ def _check_settings(step: Step, stand: StandConfig, add: Any) -> None:
                 f" {', '.join(key for key in DEVICE_SETTINGS if key != 'parameter')}",
             )
         )
-    conditioned = [
-        channel.name
-        for channel in stand.channels.values()
-        if channel.conditioner is not None and channel.conditioner_channel is not None
-    ]
+    conditioned = [channel.name for channel in stand.conditioned_channels()]
     for action in ("zero", "shunt_check"):
         missing = [name for name in step.settings.get(action, ()) if name not in conditioned]
         if missing:

@@ -301,9 +301,8 @@ class ConditionerAdapter:
 def conditioner_slots(stand: StandConfig) -> dict[str, _Slot]:
     """Every conditioned channel: its rack, slot and expected shunt-cal change (channel units)."""
     slots = {}
-    for channel in stand.channels.values():
-        if channel.conditioner is None or channel.conditioner_channel is None:
-            continue
+    for channel in stand.conditioned_channels():
+        assert channel.conditioner is not None and channel.conditioner_channel is not None
         calibration = channel.calibration
         expected_v = (
             calibration.computed_shunt_output_v
