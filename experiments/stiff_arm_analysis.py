@@ -21,7 +21,7 @@ import numpy as np
 from experiments.common import IN_M, LBF_N
 from experiments.logdata import LogData
 from rig.config import StandConfig, StiffArm
-from rig.disk_springs import stack_force_n
+from rig.disk_springs import stack_deflection_m, stack_force_n
 from rig.params import ParameterSet
 
 #: Loss ratio below which the loop is noise: sensor noise alone encloses some area.
@@ -111,9 +111,7 @@ def _verdict(completed: bool, loss_ratio: float, peak_lbf: float, commanded_n: f
 
 def _law_curve(deflection_in: np.ndarray, preload_lbf: float, arm: StiffArm) -> np.ndarray:
     """The law's force at the measured deflections, the stack's preload squeeze added back."""
-    squeeze = np.linspace(0, arm.in_series * arm.cone_height_m, 2001)
-    curve_lbf = stack_force_n(squeeze, arm) / LBF_N
-    preload_squeeze_m = float(np.interp(preload_lbf, curve_lbf, squeeze))
+    preload_squeeze_m = float(stack_deflection_m(preload_lbf * LBF_N, arm))
     return stack_force_n(preload_squeeze_m + deflection_in * IN_M, arm) / LBF_N
 
 

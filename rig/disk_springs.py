@@ -48,15 +48,25 @@ def stack_force_n(deflection_m: np.ndarray, arm: StiffArm) -> np.ndarray:
     return arm.in_parallel * disc_force_n(np.asarray(deflection_m) / arm.in_series, arm)
 
 
+def _curve(arm: StiffArm) -> tuple[np.ndarray, np.ndarray]:
+    """(deflection m, force N) of the stack on a grid up to every disc pressed flat."""
+    deflection_m = np.linspace(0.0, arm.cone_height_m * arm.in_series, _INVERSION_POINTS)
+    return deflection_m, stack_force_n(deflection_m, arm)
+
+
+def stack_deflection_m(force_n: np.ndarray | float, arm: StiffArm) -> np.ndarray:
+    """The stack's deflection under each load |force_n| (the law inverted; flat at most)."""
+    deflection_m, force_at_n = _curve(arm)
+    return np.interp(np.abs(np.asarray(force_n, float)), force_at_n, deflection_m)
+
+
 def stack_compliance_m_per_n(force_n: np.ndarray, arm: StiffArm) -> np.ndarray:
     """How far the stack gives per newton more, at each load |force_n| (m/N).
 
     The law is inverted on a grid of deflections up to every disc pressed
     flat; past flat the stack is taken as no softer than at flat.
     """
-    flat_m = arm.cone_height_m * arm.in_series
-    deflection_m = np.linspace(0.0, flat_m, _INVERSION_POINTS)
-    force_at_n = stack_force_n(deflection_m, arm)
+    deflection_m, force_at_n = _curve(arm)
     stiffness_n_per_m = np.gradient(force_at_n, deflection_m)
     at_load = np.interp(np.abs(np.asarray(force_n, float)), force_at_n, stiffness_n_per_m)
     return 1.0 / at_load
