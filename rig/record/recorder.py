@@ -319,15 +319,21 @@ class RunRecorder:
             self._raise_if_failed()
 
     def close(self, status: str = "completed") -> None:
-        """Drain the FIFO, write `/status` last and close the file; raise if the writer failed."""
+        """Drain the FIFO, write `/status` last and close the file; raise if the writer failed.
+
+        After a failure the writer has nothing more to write, but it is waited
+        for all the same until it has let go of the file.
+        """
         if self._closed:
             return
-        self._raise_if_failed()
-        # Room first, so the notes a wait brings are queued before the close: after
-        # the close the file is shut and nothing more can be written to it.
-        self._note_backlog(self._fifo.wait_for_room())
-        self._fifo.put(_Call("close", (status,)), 0, urgent=True)
+        if self._error is None:
+            # Room first, so the notes a wait brings are queued before the close: after
+            # the close the file is shut and nothing more can be written to it.
+            self._note_backlog(self._fifo.wait_for_room())
+            self._fifo.put(_Call("close", (status,)), 0, urgent=True)
         self._closing = True
+        # Joined even after a failure: the writer is still letting go of the file, and
+        # a program that exits while HDF5 is mid-close hangs or crashes.
         self._thread.join()
         self._closed = True
         self._raise_if_failed()

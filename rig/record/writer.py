@@ -162,6 +162,7 @@ class LogWriter:
         partial = self.path.with_name(self.path.name + PARTIAL_SUFFIX)
         # "w-": never over an existing file, so two runs cannot take one name
         self._file = h5py.File(partial, "w-", libver=layout.LIBVER_BOUNDS)
+        self._descriptor = _OpenDescriptor.of(self._file)
         try:
             _write_metadata_only_at_flush(self._file)
             self._write_header(info, groups)
@@ -267,8 +268,12 @@ class LogWriter:
         every GB keeps memory flat over runs of any length.
         """
         table_paths = list(self._tables)
+        # A flush that fails leaves the file open for `abandon`; one inside
+        # `close` would leave HDF5 holding a file h5py has let go of.
+        self._file.flush()
         self._file.close()
         self._file = h5py.File(self.path, "r+", libver=layout.LIBVER_BOUNDS)
+        self._descriptor = _OpenDescriptor.of(self._file)
         _write_metadata_only_at_flush(self._file)
         for group in self._groups.values():
             group.rebind(self._file)
@@ -295,19 +300,44 @@ class LogWriter:
         after the failure reaches the disk, which holds the log as of the last
         flush that completed (with `/status` still `running`: incomplete).
         """
-        try:
-            descriptor = self._file.id.get_vfd_handle()
-            null = os.open(os.devnull, os.O_WRONLY)
-            try:
-                os.dup2(null, descriptor)
-            finally:
-                os.close(null)
-        except Exception:  # no descriptor to redirect: the close below is all there is
-            pass
+        self._descriptor.point_at_null_device()
         try:
             self._file.close()
         except Exception:  # the file is already broken; closing is best effort
             return
+
+
+class _OpenDescriptor:
+    """The operating-system descriptor HDF5 writes the log through, and the file it names.
+
+    Taken when the file opens, because after a failed close h5py may no longer
+    say which descriptor HDF5 still holds.
+    """
+
+    def __init__(self, descriptor: int, device: int, inode: int) -> None:
+        self.descriptor = descriptor
+        self.device = device
+        self.inode = inode
+
+    @classmethod
+    def of(cls, file: h5py.File) -> _OpenDescriptor:
+        descriptor = int(file.id.get_vfd_handle())
+        status = os.fstat(descriptor)
+        return cls(descriptor, status.st_dev, status.st_ino)
+
+    def point_at_null_device(self) -> None:
+        """Send every later write to the null device, if the descriptor still names the log."""
+        try:
+            status = os.fstat(self.descriptor)
+        except OSError:  # closed already: nothing of the log's is left to redirect
+            return
+        if (status.st_dev, status.st_ino) != (self.device, self.inode):
+            return  # the number now belongs to another file, which is not ours to touch
+        null = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(null, self.descriptor)
+        finally:
+            os.close(null)
 
 
 def append_results(path: str | Path, results: Mapping[str, Any]) -> None:

@@ -202,6 +202,32 @@ def test_a_failed_writer_is_raised_to_the_producer(
         recorder.close("completed")
 
 
+def test_a_failed_writer_has_let_go_of_the_file_before_close_returns(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A program that exits while HDF5 is still closing the file hangs or crashes."""
+    let_go = []
+
+    def broken(self: LogWriter, group: str, values: np.ndarray, raw: object = None) -> None:
+        raise OSError("disk full")
+
+    def slow_abandon(self: LogWriter) -> None:
+        time.sleep(0.3)
+        original_abandon(self)
+        let_go.append(True)
+
+    original_abandon = LogWriter.abandon
+    monkeypatch.setattr(LogWriter, "append_block", broken)
+    monkeypatch.setattr(LogWriter, "abandon", slow_abandon)
+    recorder = RunRecorder(tmp_path / "broken.h5", synthetic_info("b"), stand_groups())
+    recorder.append("control", np.zeros((1, 11)))
+    while not recorder.failed:
+        time.sleep(0.01)
+    with pytest.raises(RecorderError, match="disk full"):
+        recorder.close("completed")
+    assert let_go == [True]
+
+
 def test_a_long_run_has_no_gaps(tmp_path: Path) -> None:
     """Ten simulated minutes at the stand's default scan rate: every sample, in order."""
     path = tmp_path / "long.h5"
@@ -368,8 +394,8 @@ from rig.record.synthetic import stand_groups, synthetic_info
 signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
 resource.setrlimit(resource.RLIMIT_FSIZE, (2_000_000, resource.RLIM_INFINITY))
 groups = stand_groups(5000.0)
-recorder = RunRecorder(sys.argv[1], synthetic_info("full"), groups, flush_interval_s=0.05,
-                       min_room_bytes=0)
+recorder = RunRecorder(sys.argv[1], synthetic_info("full"), groups, min_room_bytes=0,
+                       flush_interval_s=float(sys.argv[2]), reopen_interval_s=float(sys.argv[3]))
 failed = False
 try:
     for _ in range(400):
@@ -387,12 +413,24 @@ print("failed" if failed else "fitted")
 """
 
 
+@pytest.mark.parametrize(
+    ("flush_interval_s", "reopen_interval_s"),
+    [(0.001, 300.0), (0.05, 300.0), (0.01, 0.02), (0.2, 0.02)],
+    ids=["flush-each-ms", "flush-each-50-ms", "reopen-each-20-ms", "reopen-between-flushes"],
+)
 def test_a_writer_whose_writes_fail_lets_go_of_the_file_and_the_program_exits(
-    tmp_path: Path,
+    tmp_path: Path, flush_interval_s: float, reopen_interval_s: float
 ) -> None:
     """HDF5 used to hang or crash at exit on a file it could not flush (disk full)."""
     finished = subprocess.run(
-        [sys.executable, "-c", _OUT_OF_ROOM, str(tmp_path / "full.h5")],
+        [
+            sys.executable,
+            "-c",
+            _OUT_OF_ROOM,
+            str(tmp_path / "full.h5"),
+            str(flush_interval_s),
+            str(reopen_interval_s),
+        ],
         capture_output=True,
         text=True,
         timeout=120,
