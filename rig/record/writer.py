@@ -162,8 +162,8 @@ class LogWriter:
         partial = self.path.with_name(self.path.name + PARTIAL_SUFFIX)
         # "w-": never over an existing file, so two runs cannot take one name
         self._file = h5py.File(partial, "w-", libver=layout.LIBVER_BOUNDS)
-        self._descriptor = _OpenDescriptor.of(self._file)
         try:
+            self._descriptor = _OpenDescriptor.of(self._file)
             _write_metadata_only_at_flush(self._file)
             self._write_header(info, groups)
             self._groups = {group.name: _GroupDatasets(self._file, group) for group in groups}
