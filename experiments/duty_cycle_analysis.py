@@ -6,6 +6,8 @@ Tracking compares the position the runner commanded the drive
 from sine fits of both over the whole cycles of the "sine 1 Hz" segment; the
 integral square error of the step is taken over the "step" segment. Motor
 energy is the integral of the drive's armature voltage times its current.
+The drive's samples from after it was disabled at the end of the run are NaN
+(not read) and are left out of every figure.
 """
 
 from __future__ import annotations
@@ -28,11 +30,11 @@ def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[st
     """Results of a duty-cycle run from its log."""
     lead_in = stand.screw.lead_m / IN_M
     with LogData(log_path) as data:
-        t_cmd, command_rev = data.series("motor_position_command")
-        t_act, actual_rev = data.series("screw_angle")
-        actual_on_command = np.interp(t_cmd, t_act, actual_rev) if actual_rev.size else actual_rev
-        valid = np.isfinite(command_rev)
-        error_in = (command_rev[valid] - actual_on_command[valid]) * lead_in
+        t_cmd, command_rev = data.read_series("motor_position_command")
+        t_act, actual_rev = data.read_series("screw_angle")
+        # only where the encoder was read on both sides of the command's time
+        followed = (t_cmd >= t_act[0]) & (t_cmd <= t_act[-1]) if t_act.size else t_cmd < 0
+        error_in = (command_rev[followed] - np.interp(t_cmd[followed], t_act, actual_rev)) * lead_in
         results: dict[str, Any] = {
             "tracking_rms_in": float(np.sqrt(np.mean(error_in**2))) if error_in.size else math.nan,
             "tracking_max_in": float(np.max(np.abs(error_in))) if error_in.size else math.nan,
@@ -50,6 +52,8 @@ def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[st
         results |= _health(data)
         ended_early = data.ended_early("unload")
     verdicts = [f"incomplete: {ended_early}"] if ended_early else []
+    if not math.isfinite(results["tracking_rms_in"]):
+        verdicts.append("tracking not measured: no position command met an encoder reading")
     if results.get("phase_lag_ok") is False:
         verdicts.append(f"phase lag {results['phase_lag_deg']:.1f} deg at 1 Hz above target")
     if results.get("health_fault"):
@@ -59,15 +63,17 @@ def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[st
 
 
 def _segment(data: LogData, name: str, series: str) -> tuple[np.ndarray, np.ndarray]:
-    return data.step_series(series, name)
+    t_s, values = data.step_series(series, name)
+    read = np.isfinite(values)
+    return t_s[read], values[read]
 
 
 def _phase_lag(data: LogData, lead_in: float) -> dict[str, Any]:
     t0, t1 = data.span(data.step("sine 1 Hz"))
     whole = math.floor((t1 - t0 - 1.0) * SINE_FREQUENCY_HZ) / SINE_FREQUENCY_HZ
     window = (t0 + 1.0, t0 + 1.0 + whole)
-    t_cmd, command = data.series("motor_position_command", *window)
-    t_act, actual = data.series("screw_angle", *window)
+    t_cmd, command = data.read_series("motor_position_command", *window)
+    t_act, actual = data.read_series("screw_angle", *window)
     command_fit = sine_fit(t_cmd, command, SINE_FREQUENCY_HZ)
     actual_fit = sine_fit(t_act, actual, SINE_FREQUENCY_HZ)
     lag = -math.degrees(wrap_phase(actual_fit.phase_rad - command_fit.phase_rad))
@@ -83,7 +89,7 @@ def _phase_lag(data: LogData, lead_in: float) -> dict[str, Any]:
 def _step_ise(data: LogData, lead_in: float) -> float:
     t_cmd, command = _segment(data, "step", "motor_position_command")
     t_act, actual = _segment(data, "step", "screw_angle")
-    if t_cmd.size < 2:
+    if t_cmd.size < 2 or t_act.size < 2:
         return math.nan
     error = (command - np.interp(t_cmd, t_act, actual)) * lead_in
     return float(np.trapezoid(error**2, t_cmd))
@@ -92,6 +98,8 @@ def _step_ise(data: LogData, lead_in: float) -> float:
 def _motor_energy(data: LogData) -> dict[str, Any]:
     t, current = data.series("control/motor_current")
     _, voltage = data.series("control/motor_voltage")
+    read = np.isfinite(current) & np.isfinite(voltage)
+    t, current, voltage = t[read], current[read], voltage[read]
     if t.size < 2:
         return {}
     power = voltage * current

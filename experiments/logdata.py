@@ -84,6 +84,14 @@ class LogData:
         values = np.asarray(info.dataset[start:stop], dtype=np.float64)
         return info.times_s(start, stop), values
 
+    def read_series(
+        self, name: str, t0_s: float | None = None, t1_s: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """`series` without its NaN samples: those the run did not read (a disabled drive)."""
+        t_s, values = self.series(name, t0_s, t1_s)
+        read = np.isfinite(values)
+        return t_s[read], values[read]
+
     def units(self, name: str) -> str:
         """The units attribute of a series."""
         return str(self.log.resolve([name])[0].units)

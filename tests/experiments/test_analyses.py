@@ -866,13 +866,17 @@ def duty_cycle_log(
         fraction = 1.0 - 0.3 * (1.0 - np.exp(-since / KM_SETTLE_S))
         return np.where(t_s < FIRST_STEP_S, math.nan, fraction)
 
+    def read_until_plan_end(signal: Signal) -> Signal:
+        """The drive as the runner logs it: disabled after the plan, so NaN (not read)."""
+        return lambda t_s: np.where(t_s < spans[-1].t_end_s, signal(t_s), math.nan)
+
     load_lbf = hydraulic_command(plan, spans, LBF_PER_N)
     signals: Signals = {
         "control/motor_position_command": position_rev,
-        "screw_angle": screw_rev,
-        "control/motor_current": current_a,
-        "control/motor_voltage": constant(ARMATURE_V),
-        "drive_current": current_a,
+        "screw_angle": read_until_plan_end(screw_rev),
+        "control/motor_current": read_until_plan_end(current_a),
+        "control/motor_voltage": read_until_plan_end(constant(ARMATURE_V)),
+        "drive_current": read_until_plan_end(current_a),
         "force_command": load_lbf,
         "force_feedback": load_lbf,
         "thrust_rod": load_lbf,
@@ -949,9 +953,9 @@ def test_duty_cycle_lag_step_error_energy_and_health(
         + b**2 * (profile_s / 2 - math.sin(2 * omega * profile_s) / (4 * omega))
         + 2 * a * b * (1 - math.cos(omega * profile_s)) / omega
     )
-    record_s = spans[-1].t_end_s + 0.2
+    read_s = spans[-1].t_end_s  # the drive is not read after the plan
     assert results["motor_current_rms_a"] == pytest.approx(
-        math.sqrt(square_integral / record_s), rel=2e-3
+        math.sqrt(square_integral / read_s), rel=2e-3
     )
 
     assert results["health_fault"] is flux_weakened

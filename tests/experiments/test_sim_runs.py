@@ -25,6 +25,8 @@ RUNS = {
     "stiff_arm": (),
     "load_tracking": (),
 }
+#: Results a healthy default run leaves null by design, as its experiment's page says.
+MAY_BE_NULL = {"passive_damping": [".rolloff_frequency_hz"]}  # no roll-off inside the sweep
 #: Nut wear: friction six times the healthy nut's, play growing with travel under side load.
 WORN_NUT = "bearing-wear@0:6"
 
@@ -40,6 +42,19 @@ def rig_run(
     return status, json.loads(captured.out) if captured.out.strip() else {"stderr": captured.err}
 
 
+def unmeasured(results: object, key: str = "") -> list[str]:
+    """The keys of results that came out NaN (null in the JSON), nested ones as a.b[0]."""
+    if results is None:
+        return [key]
+    if isinstance(results, dict):
+        return [
+            bad for name, value in results.items() for bad in unmeasured(value, f"{key}.{name}")
+        ]
+    if isinstance(results, list):
+        return [bad for i, value in enumerate(results) for bad in unmeasured(value, f"{key}[{i}]")]
+    return []
+
+
 @pytest.mark.parametrize("experiment", sorted(RUNS))
 def test_default_run_completes_with_its_results_in_the_log(
     experiment: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
@@ -52,6 +67,7 @@ def test_default_run_completes_with_its_results_in_the_log(
     assert log.is_file() and Path(report["rrd"]).is_file()
     stored = open_log(log).results()
     assert stored["verdict"] == report["results"]["verdict"]
+    assert unmeasured(report["results"]) == MAY_BE_NULL.get(experiment, [])
     assert stored["run_status"] == "completed"
     if experiment == "transverse":
         assert report["results"]["verdict"] == "no wear shown"
