@@ -1126,19 +1126,22 @@ class Runner:
         self._pending_trips = []
         if not trips:
             return
-        # Among trips of one rank the sensor's own finding names the cause: a
-        # channel read at the end of its input range also crosses every limit
-        # set on it, and that reading is the rail, not a measured load.
-        worst = max(trips, key=lambda trip: (ACTION_RANK[trip.action], trip.kind == "sensor"))
-        for trip in trips:
+        action = max(trips, key=lambda trip: ACTION_RANK[trip.action]).action
+        railed = {self.analog_names[column] for column in np.flatnonzero(block.saturated)}
+        cause = _cause_of(trips, railed)
+        for trip in [cause, *(trip for trip in trips if trip is not cause)]:
+            if trip is not cause and trip.kind == "limit" and trip.source in railed:
+                # the reading that crossed this limit is the rail, not a measured load
+                self._event("warning", trip.kind, trip.source, f"{trip.message} {_AT_RAIL}")
+                continue
             severity = "warning" if trip.action == "indicate" else "trip"
             self._event(severity, trip.kind, trip.source, trip.message)
-        if worst.action == "indicate":
+        if action == "indicate":
             return
-        if worst.action == "hold":
-            self._hold_reason = worst.message
+        if action == "hold":
+            self._hold_reason = cause.message
             return
-        raise _StopRunError("tripped", worst.message, worst.action == "interlock", "logged")
+        raise _StopRunError("tripped", cause.message, action == "interlock", "logged")
 
     def _safety_while_unloading(
         self, t_s: float, low: np.ndarray, high: np.ndarray, block: AnalogBlock
@@ -1918,6 +1921,22 @@ _STATE_CODE = {state: code for code, state in enumerate(RunState)}
 
 def _idle_reading() -> DriveReading:
     return DriveReading("SWITCH ON DISABLED", False, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+#: Said of a limit crossed by a channel read at the end of its input range.
+_AT_RAIL = "(the input is at the end of its range: the rail, not a measured load)"
+
+
+def _cause_of(trips: list[Trip], railed: set[str]) -> Trip:
+    """The finding that names why the run stops: the strongest, and the sensor's among equals.
+
+    A channel read at the end of its input range also crosses every limit set
+    on it. When the sensor's own finding says so in the same tick, those
+    limits are not the cause, whatever their action.
+    """
+    explained = {trip.source for trip in trips if trip.kind == "sensor"} & railed
+    candidates = [trip for trip in trips if not (trip.kind == "limit" and trip.source in explained)]
+    return max(candidates, key=lambda trip: (ACTION_RANK[trip.action], trip.kind == "sensor"))
 
 
 def _chain_trips(inputs: InterlockInputs, t_s: float) -> list[Trip]:

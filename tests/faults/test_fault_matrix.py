@@ -98,7 +98,11 @@ def test_an_open_sensor_is_named_the_cause_not_the_overload_it_reads(tmp_path: P
     result = campaign_with(f"sensor-open@{FAULT_TIME_S}:thrust_rod", tmp_path)
     assert result.status == "tripped"
     assert result.extra["cause"].startswith("thrust_rod reads at the end of its input range")
-    assert any(e.kind == "limit" and e.message.startswith("rod_force") for e in result.events)
+    trips = [event for event in result.events if event.severity == "trip"]
+    assert [(trip.kind, trip.source) for trip in trips] == [("sensor", "thrust_rod")]
+    (crossed,) = [event for event in result.events if event.kind == "limit"]
+    assert crossed.severity == "warning" and crossed.t_s == trips[0].t_s
+    assert crossed.message.startswith("rod_force") and "not a measured load" in crossed.message
 
 
 def test_no_fault_completes(tmp_path: Path) -> None:
