@@ -17,6 +17,7 @@ which reaches the safe state within a bounded time and logs why.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import queue
 import threading
@@ -970,6 +971,19 @@ class Runner:
         self._backlog_s = block.backlog_scans / self._scan_rate_hz
         self._ticks += 1
         t_s = self.time_s
+        try:
+            self._tick_on(block, t_s, control)
+        except BaseException:
+            # The block that tripped is the log's evidence of why, and every later
+            # sample is placed by its count: it is recorded whatever ended the tick.
+            with contextlib.suppress(Exception):  # a log that fails says so itself
+                self._record_tick(t_s, block)
+            raise
+        self._record_tick(t_s, block)
+
+    def _tick_on(self, block: AnalogBlock, t_s: float, control: bool) -> None:
+        """The tick's work on a block read: limits, safety, control, outputs, the watchdog."""
+        values = block.values
         n_analog = values.shape[1]
         low, high = self._extremes
         low[:n_analog] = values.min(axis=0)
@@ -993,7 +1007,6 @@ class Runner:
             self._pulse_watchdog_relay(self._pulse_period_s)
         if self._lateness is not None:
             self._lateness.tick_done(t_s)
-        self._record_tick(t_s, block)
 
     def _read_drive(self) -> None:
         """One CAN cycle's reading; a fault, or leaving OPERATION ENABLED unasked, trips."""
