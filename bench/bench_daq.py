@@ -43,7 +43,7 @@ class FreeSource:
         rng = np.random.default_rng(0)
         self._volts = rng.uniform(-9.5, 9.5, size=(200_000, 16))
 
-    def acquire(self, n_scans: int, scan_period_s: float) -> np.ndarray:
+    def acquire(self, n_scans: int, scan_period_s: float, first_s: float) -> np.ndarray:
         return self._volts[:n_scans]
 
     def idle(self, duration_s: float) -> None:

@@ -22,14 +22,15 @@ import numpy as np
 class AnalogSource(Protocol):
     """What a DAQ card's inputs are wired to.
 
-    `acquire` advances simulated time by `n_scans * scan_period_s` and returns
-    the voltage present on every input at the start of each scan (the instant
-    a simultaneous sample & hold freezes them), shape (n_scans, n_inputs).
+    `acquire` returns the voltage present on every input `first_s` from now
+    and every `scan_period_s` after, `n_scans` times (the instants a
+    simultaneous sample & hold freezes them), shape (n_scans, n_inputs).
+    Simulated time ends at the last of those instants.
     """
 
     n_inputs: int
 
-    def acquire(self, n_scans: int, scan_period_s: float) -> np.ndarray: ...
+    def acquire(self, n_scans: int, scan_period_s: float, first_s: float) -> np.ndarray: ...
 
     def idle(self, duration_s: float) -> None:
         """Let simulated time pass with no scan running."""

@@ -164,20 +164,25 @@ class World:
         """Simulated time."""
         return self.plant.time_s
 
-    def acquire(self, n_scans: int, scan_period_s: float) -> np.ndarray:
-        """Advance by n_scans·period; each input's voltage at each scan (n_scans, n_inputs)."""
+    def acquire(self, n_scans: int, scan_period_s: float, first_s: float) -> np.ndarray:
+        """Each input's voltage `first_s` from now and every period after (n_scans, n_inputs).
+
+        Simulated time ends at the last scan.
+        """
         with self._lock:
-            until_s = self.time_s + n_scans * scan_period_s
+            until_s = self.time_s + (first_s + (n_scans - 1) * scan_period_s if n_scans else 0.0)
             self._apply_device_faults(until_s)
             drop_s = self._relay_drop_s()
             if drop_s is None or drop_s >= until_s:
-                volts = self.plant.advance_sampled(n_scans, scan_period_s)
+                volts = self.plant.advance_sampled(n_scans, scan_period_s, first_s)
             else:  # the relay drops out between two scans of this block
-                scans_s = (drop_s - self.time_s) / scan_period_s
+                scans_s = (drop_s - self.time_s - first_s) / scan_period_s + 1
                 before = min(n_scans, max(0, math.ceil(scans_s - 1e-6)))
-                first = self.plant.advance_sampled(before, scan_period_s)
+                first = self.plant.advance_sampled(before, scan_period_s, first_s)
                 self._drop_relay()
-                rest = self.plant.advance_sampled(n_scans - before, scan_period_s)
+                rest = self.plant.advance_sampled(
+                    n_scans - before, scan_period_s, scan_period_s if before else first_s
+                )
                 volts = np.concatenate((first, rest))
         out = _wire_inputs(volts, self._columns, self._inputs, self.n_inputs)
         self._drive_on_its_own()

@@ -163,54 +163,62 @@ class Plant:
         """The analog sensors, in the order of the parameters (one column each)."""
         return tuple(sensor.name for sensor in self.params.sensors)
 
-    def advance_sampled(self, n_samples: int, sample_period_s: float) -> np.ndarray:
-        """Advance n x T and return the sensor volts at t + k T, k = 1..n; shape (n, sensors)."""
-        if n_samples < 0 or not sample_period_s > 0:
-            raise ValueError("need n_samples >= 0 and a positive sample period")
+    def advance_sampled(
+        self, n_samples: int, sample_period_s: float, first_s: float | None = None
+    ) -> np.ndarray:
+        """The sensor volts at t + first + k T, k = 0..n-1, ending there; shape (n, sensors).
+
+        `first_s` is the time to the first sample, one period unless given.
+        """
+        first = sample_period_s if first_s is None else first_s
+        if n_samples < 0 or not sample_period_s > 0 or not first >= 0:
+            raise ValueError("need n_samples >= 0, a positive period and first_s >= 0")
         out = np.empty((n_samples, self._sy.shape[0]))
         if n_samples == 0:
             return out
         noise = self._take_noise(n_samples)
         start = self.time_s
-        end = start + n_samples * sample_period_s
+        end = start + first + (n_samples - 1) * sample_period_s
         if not self._faults or self._faults[0].time_s > end:
             k.run_plant(
                 self._buffer,
                 self._sp,
                 noise,
                 out,
-                sample_period_s,
+                first,
                 n_samples,
                 sample_period_s,
                 self._max_step_s,
             )
             self.time_s = end
             return out
+        # sample k (from 1) falls at origin + k T
+        origin = start + first - sample_period_s
         done = 0
         now = start
         while done < n_samples:
             fault_time = self._next_fault_time(end)
             if fault_time is None:
                 self._run(
-                    start + (done + 1) * sample_period_s - now,
+                    origin + (done + 1) * sample_period_s - now,
                     n_samples - done,
                     sample_period_s,
                     noise[done:],
                     out[done:],
                 )
                 break
-            first_after = max(done + 1, math.ceil((fault_time - start) / sample_period_s - 1e-12))
+            first_after = max(done + 1, math.ceil((fault_time - origin) / sample_period_s - 1e-12))
             before = first_after - 1 - done
             if before > 0:
                 self._run(
-                    start + (done + 1) * sample_period_s - now,
+                    origin + (done + 1) * sample_period_s - now,
                     before,
                     sample_period_s,
                     noise[done:],
                     out[done:],
                 )
                 done += before
-                now = start + done * sample_period_s
+                now = origin + done * sample_period_s
             if fault_time > now:
                 self._run(fault_time - now, 0, sample_period_s, self._empty, self._empty)
                 now = fault_time

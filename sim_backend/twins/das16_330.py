@@ -364,9 +364,7 @@ class Das16Twin:
 
     def _finish_software_conversion(self) -> None:
         assert self._soft_start_s is not None
-        self._bring_world_to(self._soft_start_s)
-        volts = self.source.acquire(1, A_D_CONVERSION_S)[0]
-        self._world_time_s += A_D_CONVERSION_S
+        volts = self._sample(self._soft_start_s, 1, A_D_CONVERSION_S)[0]
         channel = self._mux_channel
         value = np.array([self._input_volts(volts, channel)])
         self._push(self._encode(value, np.array([channel]), self._input_gain[channel]))
@@ -397,9 +395,9 @@ class Das16Twin:
             return
         count = last_scan - first_scan + 1
         scan_period = scanned * self._period_s
-        self._bring_world_to(self._pacer_start_s + (first_scan * scanned + 1) * self._period_s)
-        held = self.source.acquire(count, scan_period)
-        self._world_time_s += count * scan_period
+        held = self._sample(
+            self._pacer_start_s + (first_scan * scanned + 1) * self._period_s, count, scan_period
+        )
         volts = self._columns(held, plan.channels)
         words = np.empty(volts.size, dtype=np.uint16)
         _hold_and_encode(
@@ -410,9 +408,9 @@ class Das16Twin:
     def _prepare_single_samples(self, first: int, end: int) -> None:
         """Sample each input at its own conversion instant (no sample & hold fitted)."""
         count = end - first
-        self._bring_world_to(self._pacer_start_s + (first + 1) * self._period_s)
-        samples = self.source.acquire(count, self._period_s)
-        self._world_time_s += count * self._period_s
+        samples = self._sample(
+            self._pacer_start_s + (first + 1) * self._period_s, count, self._period_s
+        )
         channels = self._channel_of(np.arange(first, end) % self._scanned())
         columns = np.minimum(channels, samples.shape[1] - 1)
         volts = samples[np.arange(count), columns]
@@ -491,6 +489,18 @@ class Das16Twin:
         self._fifo[:remaining] = self._fifo[count : self._held]
         self._held = remaining
         return taken
+
+    def _sample(self, first_s: float, count: int, period_s: float) -> np.ndarray:
+        """The inputs at the instants `first_s + k·period_s`, k = 0..count-1 (twin time).
+
+        The world is left at the last of them: a conversion is never taken from
+        a world that has already run past it.
+        """
+        first_s = max(first_s, self._world_time_s)
+        samples = self.source.acquire(count, period_s, first_s - self._world_time_s)
+        if count:
+            self._world_time_s = first_s + (count - 1) * period_s
+        return samples
 
     def _bring_world_to(self, time_s: float) -> None:
         gap = time_s - self._world_time_s

@@ -13,6 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import h5py
+import numpy as np
 import pytest
 
 from rig.planning import RunRequest
@@ -103,6 +104,16 @@ def test_an_open_sensor_is_named_the_cause_not_the_overload_it_reads(tmp_path: P
     (crossed,) = [event for event in result.events if event.kind == "limit"]
     assert crossed.severity == "warning" and crossed.t_s == trips[0].t_s
     assert crossed.message.startswith("rod_force") and "not a measured load" in crossed.message
+    # the log's clock is the fault's: the first sample at the rail is the first at or after
+    # the fault, give or take the sample & hold's instant (the scan's first conversion)
+    with h5py.File(result.log, "r") as log:
+        codes = log["raw/thrust_rod"]
+        scan_period_s = 1 / codes.attrs["rate_hz"]
+        first_rail_s = int(np.flatnonzero(codes[()] == 4095)[0]) * scan_period_s
+        recorded_scans = codes.shape[0]
+    assert FAULT_TIME_S - scan_period_s / 4 <= first_rail_s < FAULT_TIME_S + scan_period_s
+    # every scan read is in the log, the tripping block too: none is left out and none moves
+    assert recorded_scans == round(result.sim_time_s / scan_period_s)
 
 
 def test_no_fault_completes(tmp_path: Path) -> None:

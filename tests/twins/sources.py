@@ -16,9 +16,10 @@ class FunctionSource:
         self.time_s = 0.0
         self.acquired_scans = 0
 
-    def acquire(self, n_scans: int, scan_period_s: float) -> np.ndarray:
-        times = self.time_s + np.arange(n_scans) * scan_period_s
-        self.time_s += n_scans * scan_period_s
+    def acquire(self, n_scans: int, scan_period_s: float, first_s: float) -> np.ndarray:
+        times = self.time_s + first_s + np.arange(n_scans) * scan_period_s
+        if n_scans:
+            self.time_s = float(times[-1])
         self.acquired_scans += n_scans
         return np.asarray(self.volts_at(times), dtype=np.float64).reshape(n_scans, self.n_inputs)
 

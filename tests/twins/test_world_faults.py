@@ -48,7 +48,7 @@ def test_a_silenced_drive_notices_its_lost_master_after_its_detection_time() -> 
     world.attach_drive_twin(twin)
     world.schedule_fault(0.0105, "can-silence", None, None)
     while world.time_s < 0.02:
-        world.acquire(1, 5e-4)
+        world.acquire(1, 5e-4, 5e-4)
     (silenced, silenced_at), (noticed, noticed_at), *after = twin.calls
     assert silenced == "silent True" and noticed == "link lost"
     # from then on the drive finishes its reaction by itself, scan by scan
@@ -68,7 +68,7 @@ def _pressurised_world(stand_watchdog_s: float | None) -> World:
         if tick % 12 == 0:
             port_a ^= 0b1000
         world.set_output_bits("A", port_a)
-        world.acquire(1, 1e-3)
+        world.acquire(1, 1e-3, 1e-3)
     return world
 
 
@@ -77,8 +77,8 @@ def test_the_watchdog_relay_drops_the_pump_out_when_the_controller_stops_pulsing
     assert watched.relay_closed and watched.plant.supply_pressure_pa > 2000 * PSI_PA
     last_pulse_s = 0.996  # tick 996 was the last multiple of 12; the controller then hangs
     supply = list(world_wiring(load_stand(STAND)).analog_inputs.values()).index("pressure_supply")
-    hung = watched.acquire(300, 1e-3)[:, supply]  # 0.3 s in one block, as after an overrun
-    running_on = unwatched.acquire(300, 1e-3)[:, supply]
+    hung = watched.acquire(300, 1e-3, 1e-3)[:, supply]  # 0.3 s in one block, as after an overrun
+    running_on = unwatched.acquire(300, 1e-3, 1e-3)[:, supply]
     assert not watched.relay_closed
     first_apart = int(np.flatnonzero(hung != running_on)[0])
     dropped_at_s = 1.0 + first_apart * 1e-3  # the end of the last scan the two runs share
