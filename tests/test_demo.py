@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from rig.cli import main
+from rig.cli import common, main
 from rig.review.logfile import open_log
 
 
@@ -31,8 +31,10 @@ def test_demo_runs_the_campaign_and_leaves_log_view_and_plot(
 
 
 def test_demo_tells_the_operator_where_everything_is(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    # a terminal wide enough for the results table on any machine (COLUMNS, a narrow pty)
+    monkeypatch.setattr(common.console, "_width", 200)
     assert main(["demo", "--out", str(tmp_path)]) == 0
     printed = capsys.readouterr().err
     for label in ("verdict:", "bearing min lbf", "log:", "live view:", "plot:", "review:"):

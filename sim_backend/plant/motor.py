@@ -124,6 +124,9 @@ class UnloadedMotor:
         self._q[k.UP_FLUX_FRACTION] = 1.0
         self._dp = drive_parameter_array(drive)
         self._ds = np.zeros(k.N_DRIVE_STATE)
+        # Compiled (or loaded from its cache) now, not on the twin's first SYNC,
+        # where a cold compile outlasts the master's wait for the drive's answer.
+        self.advance(0.0)
 
     def command(self, command: DriveCommand) -> None:
         """Hand the firmware a new set-point."""

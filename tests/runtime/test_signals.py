@@ -12,6 +12,8 @@ from pathlib import Path
 import h5py
 import pytest
 
+from rig.record.layout import EVENTS_PATH, open_for_reading
+
 TIMEOUT_S = 240
 
 
@@ -31,17 +33,34 @@ def start_run(out_dir: Path, cycles: int, stdin_text: str | None = None) -> subp
     return process
 
 
-def wait_until_running(process: subprocess.Popen[str], out_dir: Path) -> Path:
-    """Until the log exists and the run has been going a moment (its signal handlers are in)."""
+def logged_events(log: Path) -> list[tuple[str, str]]:
+    """(kind, message) of the events a running log has flushed so far; none while unreadable."""
+    try:
+        with open_for_reading(log) as handle:
+            rows = handle[EVENTS_PATH][()]
+    except (OSError, KeyError):  # between its creation and its first flush
+        return []
+    return [(row["kind"].decode(), row["message"].decode()) for row in rows]
+
+
+def wait_for_event(
+    process: subprocess.Popen[str], out_dir: Path, kind: str, message_start: str = ""
+) -> Path:
+    """Until the run's log holds an event of `kind` (its message starting so); the log."""
     deadline = time.monotonic() + TIMEOUT_S
     while time.monotonic() < deadline:
-        logs = list(out_dir.glob("*.h5"))
-        if logs:
-            time.sleep(2.0)
-            return logs[0]
+        for log in out_dir.glob("*.h5"):
+            events = logged_events(log)
+            if any(k == kind and m.startswith(message_start) for k, m in events):
+                return log
         assert process.poll() is None, process.communicate()
         time.sleep(0.1)
-    raise AssertionError("the run never started")
+    raise AssertionError(f"the run never logged a {kind} event")
+
+
+def wait_until_running(process: subprocess.Popen[str], out_dir: Path) -> Path:
+    """Until the stand is armed and the plan running: a Ctrl-C before that ends the run."""
+    return wait_for_event(process, out_dir, "state", "armed")
 
 
 def finish(process: subprocess.Popen[str]) -> tuple[int, dict]:
@@ -80,7 +99,7 @@ def test_ctrl_c_twice_aborts(tmp_path: Path) -> None:
     process = start_run(tmp_path, cycles=40)
     log = wait_until_running(process, tmp_path)
     process.send_signal(signal.SIGINT)
-    time.sleep(0.5)
+    wait_for_event(process, tmp_path, "hold")
     process.send_signal(signal.SIGINT)
     status, report = finish(process)
     assert status == 1
