@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import contextlib
 import gc
+import getpass
 import logging
 import math
-import os
 import signal
 import sys
 import tempfile
@@ -304,10 +304,10 @@ def _new_log(
             run_id=run_id,
             experiment=prepared.experiment.name,
             backend=request.backend,
-            seed=request.seed,
+            seed=request.seed if request.backend == "sim" else None,
             software_version=__version__,
             stand=prepared.stand.stand.name,
-            operator=os.environ.get("USER", "") if request.operator is None else request.operator,
+            operator=_login_name() if request.operator is None else request.operator,
             stand_toml=prepared.stand.text,
             params_toml=prepared.params.to_toml(),
             panels=panels,
@@ -396,6 +396,14 @@ def _remove_folders(created: list[Path]) -> None:
     for folder in created:
         with contextlib.suppress(OSError):
             folder.rmdir()
+
+
+def _login_name() -> str:
+    """Who ran the test when no `--operator` says: the login, also under cron or a service."""
+    try:
+        return getpass.getuser()
+    except Exception:  # no login name anywhere (no variable, no passwd entry)
+        return ""
 
 
 def _close_outputs(

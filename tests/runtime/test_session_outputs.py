@@ -9,6 +9,8 @@ anything is built.
 from __future__ import annotations
 
 import json
+import os
+import pwd
 import signal
 import sys
 from dataclasses import replace
@@ -366,3 +368,18 @@ def test_the_operator_named_on_the_command_line_is_the_log_s(
         assert handle.attrs["operator"] == "J. Smith"
     assert main([*arguments, *overrides, "--operator", "two\nlines"]) == 2
     assert "expected a name on one line" in capsys.readouterr().err
+
+
+def test_without_operator_the_log_names_the_login_even_with_no_user_variable(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Under cron or a service $USER is unset; the account that ran the test still is not."""
+    for variable in ("LOGNAME", "USER", "LNAME", "USERNAME"):
+        monkeypatch.delenv(variable, raising=False)
+    arguments = ["run", "load_tracking", "--yes", "--json", "--out", str(tmp_path)]
+    overrides = [part for value in SHORT for part in ("--set", value)]
+    assert main([*arguments, *overrides]) == 0
+    log = json.loads(capsys.readouterr().out)["log"]
+    with h5py.File(log, "r") as handle:
+        assert handle.attrs["operator"] == pwd.getpwuid(os.getuid()).pw_name
+        assert handle.attrs["seed"] == 0  # a simulated run's noise seed, 0 unless --seed
