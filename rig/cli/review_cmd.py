@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from pathlib import Path
 from typing import Any
 
 from rich.table import Table
@@ -127,6 +128,9 @@ def _list(args: argparse.Namespace) -> int:
         table = _runs_table(args.directory, listing, RUN_COLUMNS[:1] + RUN_COLUMNS[3:])
         table.caption = "each run id is its start (UTC) and its experiment"
     output.print(table)
+    for run in runs:
+        if run["status"] == "unreadable":
+            output.print(f"unreadable: {run['error']}", markup=False, soft_wrap=True)
     return 0
 
 
@@ -140,8 +144,10 @@ def _runs_table(directory: str, listing: dict[str, Any], columns: tuple[str, ...
         table.add_column(column, no_wrap=column == "run")
     for run in listing["runs"]:
         duration = "" if run["duration_s"] is None else f"{run['duration_s']:.1f} s"
+        named = Path(run["path"]).stem
         cells = {
-            "run": run["run_id"],
+            # a copy or a renamed file is told apart from the run it holds by its name
+            "run": run["run_id"] if named == run["run_id"] else f"{run['run_id']}\n({named}.h5)",
             "started (UTC)": run["started_utc"][:19].replace("T", " "),
             "experiment": run["experiment"],
             "backend": run["backend"],

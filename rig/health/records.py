@@ -66,7 +66,15 @@ def read_record(path: str | Path) -> MotorRecord:
         raise RigInputError(f"{path}: is a folder; expected a rig log (.h5) or a CSV file")
     if not path.is_file():
         raise RigInputError(f"{path}: no such file")
-    record = read_rig_log(path) if h5py.is_hdf5(path) else read_csv(path)
+    if h5py.is_hdf5(path):
+        record = read_rig_log(path)
+    elif path.suffix.lower() in (".h5", ".hdf5") and path.stat().st_size > 0:
+        raise RigInputError(
+            f"{path}: not an HDF5 file, though named as one (truncated or damaged?); expected"
+            " a rig log (.h5) or a CSV file"
+        )
+    else:
+        record = read_csv(path)
     _check_assessable(record)
     return record
 

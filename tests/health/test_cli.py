@@ -89,6 +89,14 @@ def test_missing_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Non
     expect_input_error(capsys, [str(tmp_path / "nope.csv")], "nope.csv", "no such file")
 
 
+def test_a_damaged_log_is_not_read_as_a_csv(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    damaged = tmp_path / "run.h5"
+    damaged.write_text("not hdf5\n")
+    expect_input_error(capsys, [str(damaged)], "run.h5", "not an HDF5 file, though named as one")
+
+
 def test_bad_csv_header(
     tmp_path: Path, seed_run: Scenario, capsys: pytest.CaptureFixture[str]
 ) -> None:

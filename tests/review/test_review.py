@@ -295,7 +295,12 @@ def test_a_log_with_a_damaged_object_header_is_refused_and_listed_as_unreadable(
     assert status == 0
     statuses = {Path(run["path"]).name: run["status"] for run in json.loads(out)["runs"]}
     assert statuses == {"damaged.h5": "unreadable", "good.h5": "completed"}
-    assert sorted(path.name for path in tmp_path.iterdir()) == ["damaged.h5", "good.h5"]
+    shutil.copy(runs_dir / "good.h5", tmp_path / "copy.h5")
+    assert main(["review", "list", str(tmp_path)]) == 0
+    printed = capsys.readouterr().out
+    assert f"unreadable: {log}: cannot read the log" in printed  # the reason, not only the word
+    assert "(copy.h5)" in printed  # a copy is told from the run it holds by its file name
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["copy.h5", "damaged.h5", "good.h5"]
 
 
 def _status_123(f: h5py.File) -> None:
