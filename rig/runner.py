@@ -17,7 +17,6 @@ which reaches the safe state within a bounded time and logs why.
 
 from __future__ import annotations
 
-import contextlib
 import math
 import queue
 import threading
@@ -33,6 +32,7 @@ from rig.config import CONTROLLER_OK_LINE, StandConfig, whole_scans_rate_hz
 from rig.control import Pidf, PidfGains, RateLimiter
 from rig.safety import (
     ACTION_RANK,
+    Action,
     Detector,
     ErrorWatch,
     InterlockInputs,
@@ -975,11 +975,16 @@ class Runner:
             self._tick_on(block, t_s, control)
         except BaseException:
             # The block that tripped is the log's evidence of why, and every later
-            # sample is placed by its count: it is recorded whatever ended the tick.
-            with contextlib.suppress(Exception):  # a log that fails says so itself
-                self._record_tick(t_s, block)
+            # sample is placed by its count: it is kept whatever ended the tick. It
+            # is only gathered here; the hand-off waits until the stand is safe.
+            try:
+                self._gather_tick(t_s, block)
+            except Exception as exc:
+                self._not_recorded("the last tick's block", exc)
             raise
-        self._record_tick(t_s, block)
+        self._gather_tick(t_s, block)
+        if len(self._control_rows) >= HANDOFF_TICKS:
+            self._handoff()
 
     def _tick_on(self, block: AnalogBlock, t_s: float, control: bool) -> None:
         """The tick's work on a block read: limits, safety, control, outputs, the watchdog."""
@@ -990,10 +995,11 @@ class Runner:
         high[:n_analog] = values.max(axis=0)
         self._last_values[:n_analog] = values[-1]
         cycled = self._motor.enabled or self._drive_idle_watch
+        if self._ticks % self._can_every == 0 and cycled:
+            self._drive_watched = False  # a CAN cycle that fails leaves the drive unread
+            self._read_drive()
         # a drive stopping by itself is read by the procedure watching it, not by the tick
         self._drive_watched = cycled or self._watching_stop
-        if self._ticks % self._can_every == 0 and cycled:
-            self._read_drive()
         self._derived_values()
         low[n_analog:] = self._last_values[n_analog:]
         high[n_analog:] = self._last_values[n_analog:]
@@ -1139,16 +1145,7 @@ class Runner:
         self._pending_trips = []
         if not trips:
             return
-        action = max(trips, key=lambda trip: ACTION_RANK[trip.action]).action
-        railed = {self.analog_names[column] for column in np.flatnonzero(block.saturated)}
-        cause = _cause_of(trips, railed)
-        for trip in [cause, *(trip for trip in trips if trip is not cause)]:
-            if trip is not cause and trip.kind == "limit" and trip.source in railed:
-                # the reading that crossed this limit is the rail, not a measured load
-                self._event("warning", trip.kind, trip.source, f"{trip.message} {_AT_RAIL}")
-                continue
-            severity = "warning" if trip.action == "indicate" else "trip"
-            self._event(severity, trip.kind, trip.source, trip.message)
+        cause, action = self._log_findings(trips, self._railed(block))
         if action == "indicate":
             return
         if action == "hold":
@@ -1173,18 +1170,39 @@ class Runner:
             trips += self._saturation_trips(block.saturated, t_s)
         trips += self._pending_trips
         self._pending_trips = []
+        railed = self._railed(block)
         new = [trip for trip in trips if trip.message not in self._unload_findings]
-        for trip in new:
-            self._unload_findings.add(trip.message)
-            self._event(
-                "warning" if trip.action == "indicate" else "trip",
-                trip.kind,
-                trip.source,
-                f"during the unload: {trip.message}",
-            )
-        interlock = next((trip for trip in trips if trip.action == "interlock"), None)
-        if interlock is not None:
-            raise _UnloadInterlockError(f"interlock during the unload: {interlock.message}")
+        self._unload_findings.update(trip.message for trip in new)
+        if new:
+            self._log_findings(new, railed, "during the unload: ")
+        if any(trip.action == "interlock" for trip in trips):
+            cause = _cause_of(trips, railed)
+            raise _UnloadInterlockError(f"interlock during the unload: {cause.message}")
+
+    def _railed(self, block: AnalogBlock) -> set[str]:
+        """The channels this block read at the end of their input range."""
+        return {self.analog_names[column] for column in np.flatnonzero(block.saturated)}
+
+    def _log_findings(
+        self, trips: list[Trip], railed: set[str], prefix: str = ""
+    ) -> tuple[Trip, Action]:
+        """Log a tick's findings, the cause first; the cause and the strongest action.
+
+        The cause is logged as a trip unless nothing stronger than `indicate`
+        is to be done. A limit crossed by a reading at the rail is logged as a
+        warning that says so, unless nothing else can name the cause.
+        """
+        action = max(trips, key=lambda trip: ACTION_RANK[trip.action]).action
+        cause = _cause_of(trips, railed)
+        for trip in [cause, *(trip for trip in trips if trip is not cause)]:
+            at_rail = trip.kind == "limit" and trip.source in railed
+            if trip is cause:
+                severity = "warning" if action == "indicate" else "trip"
+            else:
+                severity = "warning" if at_rail or trip.action == "indicate" else "trip"
+            message = f"{prefix}{trip.message} {_AT_RAIL}" if at_rail else prefix + trip.message
+            self._event(severity, trip.kind, trip.source, message)
+        return cause, action
 
     def _saturation_trips(self, saturated: np.ndarray, t_s: float) -> list[Trip]:
         trips = []
@@ -1343,7 +1361,8 @@ class Runner:
 
     # --- hand-off to recorder and view --------------------------------------------------------
 
-    def _record_tick(self, t_s: float, block: Any) -> None:
+    def _gather_tick(self, t_s: float, block: Any) -> None:
+        """The tick's block and its control, drive and health rows, kept for the next hand-off."""
         self._analog_values.append(block.values)
         self._analog_raw.append(block.raw)
         hydraulic, motor = self._hydraulic, self._motor
@@ -1394,8 +1413,6 @@ class Runner:
                 if self._drive_watched
                 else np.full(len(self.drive_names), np.nan)
             )
-        if len(self._control_rows) >= HANDOFF_TICKS:
-            self._handoff()
 
     def _handoff(self, force: bool = False) -> None:
         """Every gathered block to every sink; then the first essential sink's failure, if any.
@@ -1944,11 +1961,12 @@ def _cause_of(trips: list[Trip], railed: set[str]) -> Trip:
     """The finding that names why the run stops: the strongest, and the sensor's among equals.
 
     A channel read at the end of its input range also crosses every limit set
-    on it. When the sensor's own finding says so in the same tick, those
-    limits are not the cause, whatever their action.
+    on it. Those limits are not the cause, whatever their action, while any
+    other finding (the sensor's own, in this tick or before) can be.
     """
-    explained = {trip.source for trip in trips if trip.kind == "sensor"} & railed
-    candidates = [trip for trip in trips if not (trip.kind == "limit" and trip.source in explained)]
+    candidates = [
+        trip for trip in trips if not (trip.kind == "limit" and trip.source in railed)
+    ] or trips
     return max(candidates, key=lambda trip: (ACTION_RANK[trip.action], trip.kind == "sensor"))
 
 

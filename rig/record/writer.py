@@ -7,9 +7,12 @@ review benchmarks write logs synchronously with exactly the same layout.
 
 from __future__ import annotations
 
+import contextlib
 import errno
+import functools
 import os
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -300,13 +303,15 @@ class LogWriter:
         after the failure reaches the disk, which holds the log as of the last
         flush that completed (with `/status` still `running`: incomplete).
         """
-        self._descriptor.point_at_null_device()
+        with contextlib.suppress(OSError):  # not redirected: the close below is still tried
+            self._descriptor.point_at_null_device()
         try:
             self._file.close()
         except Exception:  # the file is already broken; closing is best effort
             return
 
 
+@dataclass(frozen=True)
 class _OpenDescriptor:
     """The operating-system descriptor HDF5 writes the log through, and the file it names.
 
@@ -314,13 +319,18 @@ class _OpenDescriptor:
     say which descriptor HDF5 still holds.
     """
 
-    def __init__(self, descriptor: int, device: int, inode: int) -> None:
-        self.descriptor = descriptor
-        self.device = device
-        self.inode = inode
+    descriptor: int
+    device: int
+    inode: int
 
     @classmethod
     def of(cls, file: h5py.File) -> _OpenDescriptor:
+        """The descriptor of `file` (opened by HDF5's default driver), with the null device.
+
+        The null device is opened here, not after a failure: a failure may be
+        that the process has no descriptor left to open.
+        """
+        _null_device()
         descriptor = int(file.id.get_vfd_handle())
         status = os.fstat(descriptor)
         return cls(descriptor, status.st_dev, status.st_ino)
@@ -333,11 +343,13 @@ class _OpenDescriptor:
             return
         if (status.st_dev, status.st_ino) != (self.device, self.inode):
             return  # the number now belongs to another file, which is not ours to touch
-        null = os.open(os.devnull, os.O_WRONLY)
-        try:
-            os.dup2(null, self.descriptor)
-        finally:
-            os.close(null)
+        os.dup2(_null_device(), self.descriptor)
+
+
+@functools.cache
+def _null_device() -> int:
+    """One descriptor on the null device, kept for the life of the process."""
+    return os.open(os.devnull, os.O_WRONLY)
 
 
 def append_results(path: str | Path, results: Mapping[str, Any]) -> None:

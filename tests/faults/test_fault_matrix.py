@@ -19,6 +19,7 @@ import pytest
 from rig.planning import RunRequest
 from rig.session import RunResult, exit_status, run
 
+STAND = Path(__file__).resolve().parents[2] / "configs" / "stand.toml"
 #: A short campaign: 10 and 30 kip levels, no startup transient shock gate.
 CAMPAIGN = (
     "levels=10 kip, 30 kip",
@@ -114,6 +115,30 @@ def test_an_open_sensor_is_named_the_cause_not_the_overload_it_reads(tmp_path: P
     assert FAULT_TIME_S - scan_period_s / 4 <= first_rail_s < FAULT_TIME_S + scan_period_s
     # every scan read is in the log, the tripping block too: none is left out and none moves
     assert recorded_scans == round(result.sim_time_s / scan_period_s)
+
+
+def test_a_rail_that_only_indicates_still_logs_the_trip_its_limit_makes(tmp_path: Path) -> None:
+    """The cause is logged as the trip the run takes, whatever the sensor finding's own action."""
+    text = STAND.read_text().replace(
+        'saturation_action = "interlock"', 'saturation_action = "indicate"'
+    )
+    assert 'saturation_action = "indicate"' in text
+    (tmp_path / "stand.toml").write_text(text)
+    (tmp_path / "eds").symlink_to(STAND.parent / "eds")
+    request = RunRequest(
+        "transient",
+        overrides=CAMPAIGN,
+        config_path=str(tmp_path / "stand.toml"),
+        out_dir=str(tmp_path / "out"),
+        seed=3,
+        faults=(f"sensor-open@{FAULT_TIME_S}:thrust_rod",),
+        yes=True,
+    )
+    result = run(request)
+    assert result.status == "tripped"
+    assert result.extra["cause"].startswith("thrust_rod reads at the end of its input range")
+    trips = [event for event in result.events if event.severity == "trip"]
+    assert [(trip.kind, trip.source) for trip in trips] == [("sensor", "thrust_rod")]
 
 
 def test_no_fault_completes(tmp_path: Path) -> None:

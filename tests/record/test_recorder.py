@@ -385,6 +385,20 @@ def test_a_log_never_replaces_a_file_of_its_name(
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fresh.h5", "raced.h5", "taken.h5"]
 
 
+def test_a_writer_that_cannot_redirect_its_file_still_closes_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """No descriptor left (EMFILE) must not leave HDF5 holding the file for the exit."""
+    writer = LogWriter(tmp_path / "stuck.h5", synthetic_info("stuck"), stand_groups())
+
+    def no_descriptors(self: object) -> None:
+        raise OSError(24, "Too many open files")
+
+    monkeypatch.setattr("rig.record.writer._OpenDescriptor.point_at_null_device", no_descriptors)
+    writer.abandon()
+    assert not writer._file.id.valid
+
+
 #: A writer that runs out of file size mid-run (`ulimit -f`), then closes and exits.
 _OUT_OF_ROOM = """
 import resource, signal, sys

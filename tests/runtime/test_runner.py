@@ -145,6 +145,28 @@ def test_a_valve_that_sticks_during_the_unload_ends_it_on_the_loop_error() -> No
     assert_safe(fake)
 
 
+def test_a_sensor_at_its_rail_during_the_unload_is_named_not_the_load_it_reads() -> None:
+    fake = FakeStand(STAND)
+    runner = Runner(fake, STAND, ramp_hold_plan(), options())
+    terminated_at(fake, runner, 1.2)
+    assert fake.analog[0].name == "thrust_rod"  # the column the fake saturates
+    # the block read at 1.249 s: flagged at the rail, its scan (1.250 s) past the rod-force limit
+    fake.saturate_at_s = 1.2485
+    fake.extra_force_at = (1.2495, 200_000.0)
+    outcome = runner.execute()
+    findings = [e for e in outcome.events if e.message.startswith("during the unload")]
+    logged = [(e.severity, e.kind, e.source) for e in findings]
+    # the bearing cell is not at its rail in the fake: its limit is a load, and a trip
+    assert logged == [
+        ("trip", "sensor", "thrust_rod"),
+        ("warning", "limit", "thrust_rod"),
+        ("trip", "limit", "thrust_bearing"),
+    ]
+    assert "not a measured load" in findings[1].message
+    assert "interlock during the unload: thrust_rod reads at the end" in safe_event(outcome).message
+    assert_safe(fake)
+
+
 def test_an_estop_during_the_unload_nulls_the_valve_on_that_scan() -> None:
     fake = FakeStand(STAND)
     runner = Runner(fake, STAND, ramp_hold_plan(), options())
