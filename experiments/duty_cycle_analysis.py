@@ -33,7 +33,11 @@ def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[st
         t_cmd, command_rev = data.read_series("motor_position_command")
         t_act, actual_rev = data.read_series("screw_angle")
         # only where the encoder was read on both sides of the command's time
-        followed = (t_cmd >= t_act[0]) & (t_cmd <= t_act[-1]) if t_act.size else t_cmd < 0
+        followed = (
+            (t_cmd >= t_act[0]) & (t_cmd <= t_act[-1])
+            if t_act.size
+            else np.zeros(t_cmd.shape, bool)
+        )
         error_in = (command_rev[followed] - np.interp(t_cmd[followed], t_act, actual_rev)) * lead_in
         results: dict[str, Any] = {
             "tracking_rms_in": float(np.sqrt(np.mean(error_in**2))) if error_in.size else math.nan,

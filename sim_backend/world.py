@@ -175,13 +175,16 @@ class World:
             drop_s = self._relay_drop_s()
             if drop_s is None or drop_s >= until_s:
                 volts = self.plant.advance_sampled(n_scans, scan_period_s, first_s)
-            else:  # the relay drops out between two scans of this block
-                scans_s = (drop_s - self.time_s - first_s) / scan_period_s + 1
-                before = min(n_scans, max(0, math.ceil(scans_s - 1e-6)))
+            else:  # the relay drops out during this block, at its own time
+                start_s = self.time_s
+                ahead = (drop_s - start_s - first_s) / scan_period_s
+                before = min(n_scans, max(0, math.ceil(ahead - 1e-6)))  # scans ahead of it
                 first = self.plant.advance_sampled(before, scan_period_s, first_s)
+                self.plant.advance(max(0.0, drop_s - self.plant.time_s))
                 self._drop_relay()
+                next_scan_s = start_s + first_s + before * scan_period_s
                 rest = self.plant.advance_sampled(
-                    n_scans - before, scan_period_s, scan_period_s if before else first_s
+                    n_scans - before, scan_period_s, max(0.0, next_scan_s - self.plant.time_s)
                 )
                 volts = np.concatenate((first, rest))
         out = _wire_inputs(volts, self._columns, self._inputs, self.n_inputs)

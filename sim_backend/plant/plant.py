@@ -179,7 +179,9 @@ class Plant:
         noise = self._take_noise(n_samples)
         start = self.time_s
         end = start + first + (n_samples - 1) * sample_period_s
-        if not self._faults or self._faults[0].time_s > end:
+        # a fault on a sample's instant (to a millionth of a period) is seen by that sample
+        tolerance_s = 1e-6 * sample_period_s
+        if not self._faults or self._faults[0].time_s > end + tolerance_s:
             k.run_plant(
                 self._buffer,
                 self._sp,
@@ -197,7 +199,7 @@ class Plant:
         done = 0
         now = start
         while done < n_samples:
-            fault_time = self._next_fault_time(end)
+            fault_time = self._next_fault_time(end + tolerance_s)
             if fault_time is None:
                 self._run(
                     origin + (done + 1) * sample_period_s - now,
@@ -207,7 +209,7 @@ class Plant:
                     out[done:],
                 )
                 break
-            first_after = max(done + 1, math.ceil((fault_time - origin) / sample_period_s - 1e-12))
+            first_after = max(done + 1, math.ceil((fault_time - origin) / sample_period_s - 1e-6))
             before = first_after - 1 - done
             if before > 0:
                 self._run(

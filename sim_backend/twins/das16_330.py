@@ -490,16 +490,16 @@ class Das16Twin:
         self._held = remaining
         return taken
 
-    def _sample(self, first_s: float, count: int, period_s: float) -> np.ndarray:
-        """The inputs at the instants `first_s + k·period_s`, k = 0..count-1 (twin time).
+    def _sample(self, first_at_s: float, count: int, period_s: float) -> np.ndarray:
+        """The inputs at the instants `first_at_s + k·period_s`, k = 0..count-1 (twin time).
 
-        The world is left at the last of them: a conversion is never taken from
-        a world that has already run past it.
+        The world is left at the last of them. A world already past the first
+        instant gives its samples from its own time on: late, never from before.
         """
-        first_s = max(first_s, self._world_time_s)
-        samples = self.source.acquire(count, period_s, first_s - self._world_time_s)
+        first_at_s = max(first_at_s, self._world_time_s)
+        samples = self.source.acquire(count, period_s, first_at_s - self._world_time_s)
         if count:
-            self._world_time_s = first_s + (count - 1) * period_s
+            self._world_time_s = first_at_s + (count - 1) * period_s
         return samples
 
     def _bring_world_to(self, time_s: float) -> None:

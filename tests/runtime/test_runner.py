@@ -472,6 +472,31 @@ def test_a_drive_disable_that_fails_once_is_tried_again() -> None:
     assert disables["n"] == 2 and not fake.drive.enabled
 
 
+def test_a_drive_that_falls_silent_is_recorded_as_unread_not_as_its_last_reading() -> None:
+    fake = FakeStand(STAND)
+    fake.drive.silent_at_s = 1.0
+    runner = Runner(fake, STAND, ramp_hold_plan(), options())
+    silent_tick = {}
+    original_sync = fake.drive.sync
+
+    def sync_noting_the_first_silence() -> DriveReading:
+        try:
+            return original_sync()
+        except DeviceSilentError:
+            silent_tick.setdefault("tick", runner._ticks)
+            raise
+
+    fake.drive.sync = sync_noting_the_first_silence  # type: ignore[method-assign]
+    sink = NoteSink()
+    runner.sinks.append(sink)
+    assert runner.execute().status == "tripped"
+    current = sink.stacked("control")[
+        :, [name for name, _ in CONTROL_COLUMNS].index("motor_current")
+    ]
+    row = silent_tick["tick"] - 1  # every tick gathers one control row, from the first
+    assert np.isfinite(current[row - 1]) and np.isnan(current[row])
+
+
 class FailingSink:
     """A sink whose appends raise `error` (and its events too, with `events_fail`)."""
 

@@ -72,17 +72,23 @@ def _pressurised_world(stand_watchdog_s: float | None) -> World:
     return world
 
 
-def test_the_watchdog_relay_drops_the_pump_out_when_the_controller_stops_pulsing() -> None:
+@pytest.mark.parametrize("first_s", [1e-3, 0.4e-3], ids=["drop-on-a-scan", "drop-between-scans"])
+def test_the_watchdog_relay_drops_the_pump_out_when_the_controller_stops_pulsing(
+    first_s: float,
+) -> None:
     watched, unwatched = _pressurised_world(0.05), _pressurised_world(None)
     assert watched.relay_closed and watched.plant.supply_pressure_pa > 2000 * PSI_PA
     last_pulse_s = 0.996  # tick 996 was the last multiple of 12; the controller then hangs
+    drop_s = last_pulse_s + 0.05
     supply = list(world_wiring(load_stand(STAND)).analog_inputs.values()).index("pressure_supply")
-    hung = watched.acquire(300, 1e-3, 1e-3)[:, supply]  # 0.3 s in one block, as after an overrun
-    running_on = unwatched.acquire(300, 1e-3, 1e-3)[:, supply]
+    # 0.3 s in one block, as after an overrun
+    hung = watched.acquire(300, 1e-3, first_s)[:, supply]
+    running_on = unwatched.acquire(300, 1e-3, first_s)[:, supply]
     assert not watched.relay_closed
+    scans_s = 1.0 + first_s + np.arange(300) * 1e-3
     first_apart = int(np.flatnonzero(hung != running_on)[0])
-    dropped_at_s = 1.0 + first_apart * 1e-3  # the end of the last scan the two runs share
-    assert dropped_at_s == pytest.approx(last_pulse_s + 0.05, abs=1e-9)
+    # the first scan after the drop is the first to see it, wherever the drop falls
+    assert scans_s[first_apart] == pytest.approx(scans_s[scans_s > drop_s + 1e-9][0], abs=1e-9)
     assert watched.plant.supply_pressure_pa < 500 * PSI_PA  # vented to tank by the released valve
     assert unwatched.plant.supply_pressure_pa > 2000 * PSI_PA
 
