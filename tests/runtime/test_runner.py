@@ -14,7 +14,8 @@ import pytest
 
 from rig.config import load_stand, parse_stand
 from rig.record import LogShortOfRoomError
-from rig.runner import CONTROL_COLUMNS, Event, Runner, RunOptions, RunOutcome
+from rig.runner import CONTROL_COLUMNS, HANDOFF_TICKS, Event, Runner, RunOptions, RunOutcome
+from rig.safety import RunState
 from rig.sequence import (
     CheckResult,
     MotorCommand,
@@ -29,7 +30,7 @@ from rig.sequence import (
     ramp,
     set_device,
 )
-from rig.stand import DeviceSilentError, DriveReading, ShuntResult
+from rig.stand import AnalogBlock, DeviceSilentError, DriveReading, ShuntResult
 from rig.waveforms import Hold, Sine
 from tests.runtime.fake_stand import FakeStand
 
@@ -1175,6 +1176,29 @@ class NoteSink:
 
     def step_finished(self, *args: object) -> None:
         pass
+
+
+def test_the_block_that_trips_reaches_the_log_only_after_the_stand_is_made_safe() -> None:
+    """The tick that trips keeps its block, but a hand-off then must not delay the safe state."""
+    fake = FakeStand(STAND)
+    runner = Runner(fake, STAND, ramp_hold_plan(), options())
+    handed: list[tuple[RunState, bool]] = []
+    sink = NoteSink(lambda group: handed.append((runner.machine.state, tripped["now"])))
+    runner.sinks.append(sink)
+    tripped = {"now": False}
+    original = fake.read_block
+
+    def rail_on_a_tick_that_fills_a_hand_off() -> AnalogBlock:
+        filling = len(runner._control_rows) == HANDOFF_TICKS - 1
+        if runner.machine.state is RunState.RUNNING and filling and not tripped["now"]:
+            tripped["now"] = True
+            fake.saturate_at_s = 0.0
+        return original()
+
+    fake.read_block = rail_on_a_tick_that_fills_a_hand_off  # type: ignore[method-assign]
+    assert runner.execute().status == "tripped"
+    assert (RunState.RUNNING, True) not in handed
+    assert (RunState.SAFING, True) in handed  # the rows, that block's too, come with the unload
 
 
 def test_a_log_short_of_room_while_safing_does_not_cut_the_unload_short() -> None:
