@@ -429,6 +429,8 @@ def _write_tree(group: h5py.Group, mapping: Mapping[str, Any]) -> None:
             group.attrs[name] = "null"
         elif isinstance(value, str | bool | int | float | np.generic):
             group.attrs[name] = value
+        elif isinstance(value, list | tuple) and not value:
+            group.attrs[name] = "[]"  # no element to say what it holds: not a float dataset
         else:
             array = np.asarray(value)
             if array.dtype.kind in "biuf":

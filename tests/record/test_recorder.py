@@ -283,10 +283,12 @@ def test_health_outputs_and_rich_results_are_readable(tmp_path: Path) -> None:
 def test_results_can_be_added_to_a_closed_log(tmp_path: Path) -> None:
     path = tmp_path / "closed.h5"
     write_synthetic_run(path, 0.5, status="tripped")
-    append_results(path, {"friction": {"coulomb_in_lbf": 4.1}, "verdict": "fail"})
+    results = {"friction": {"coulomb_in_lbf": 4.1}, "verdict": "fail", "health_events": []}
+    append_results(path, results)
     with h5py.File(path, "r") as f:
         assert f["status"][()] == b"tripped"
         assert f["results/friction"].attrs["coulomb_in_lbf"] == 4.1
+        assert f["results"].attrs["health_events"] == "[]"  # not an empty float dataset
         assert json.loads(f["results_json"][()])["verdict"] == "fail"
         assert "fit" not in f["results"]
     with pytest.raises(ValueError, match="not a rig log"):
