@@ -213,7 +213,8 @@ def _print_show(shown: dict[str, Any]) -> None:
         if not shown[kind]:
             continue
         table = Table(title=kind)
-        for column in ("name", "units", "rate [Hz]", "samples", "min", "max", "mean", "rms"):
+        columns = ("name", "units", "rate [Hz]", "samples", "NaN", "min", "max", "mean", "rms")
+        for column in columns:
             table.add_column(column, justify="left" if column == "name" else "right", no_wrap=True)
         for name, stats in shown[kind].items():
             table.add_row(
@@ -221,9 +222,22 @@ def _print_show(shown: dict[str, Any]) -> None:
                 stats["units"],
                 f"{stats['rate_hz']:g}",
                 str(stats["samples"]),
+                str(stats["nan_samples"] or ""),  # samples not measured (a drive not read)
                 *(_number(stats[key]) for key in ("min", "max", "mean", "rms")),
             )
         output.print(table)
+    if shown["cycles"]:
+        cycles = Table(title="cycles")
+        for column in ("step", "cycles", "highest peak", "lowest valley"):
+            cycles.add_column(column, justify="left" if column == "step" else "right")
+        for name, summary in shown["cycles"].items():
+            cycles.add_row(
+                name,
+                str(summary["cycles"]),
+                _number(summary["peak_max"]),
+                _number(summary["valley_min"]),
+            )
+        output.print(cycles)
     _print_per_step(shown)
     if shown["results"]:
         output.print("results:")

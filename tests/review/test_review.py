@@ -467,6 +467,23 @@ def test_nan_samples_are_counted_and_left_out_of_the_statistics(tmp_path: Path) 
     }
 
 
+def test_the_text_report_counts_nan_samples_and_sums_up_the_cycles(
+    runs_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    path = tmp_path / "nan.h5"
+    group = ClockedGroup("control", "control", 1000.0, [ChannelSpec("force_command", "lbf")])
+    values = np.arange(2_000, dtype=np.float32)
+    values[:700] = np.nan
+    with RunRecorder(path, synthetic_info("nan"), [group]) as recorder:
+        recorder.append("control", values)
+    assert main(["review", "show", str(path)]) == 0
+    row = next(line for line in capsys.readouterr().out.splitlines() if "force_command" in line)
+    assert row.split("│")[5].strip() == "700"  # name, units, rate, samples, then NaN
+    assert main(["review", "show", str(runs_dir / "trip.h5")]) == 0
+    shown = capsys.readouterr().out
+    assert "cycles" in shown and "highest peak" in shown
+
+
 def test_a_summary_level_with_more_bins_than_its_samples_fill_is_not_used(tmp_path: Path) -> None:
     """The statistics then come from the samples, and still agree with them."""
     path = tmp_path / "pyramid.h5"
