@@ -36,7 +36,7 @@ def test_sensors_read_their_quantity_in_channel_units_times_volts_per_unit(
     plant = pressurised(params, "small")
     plant.inject("screw-jam")
     plant.set_valve_current(0.5 * params.valve.rated_current_a)
-    plant.advance(7.3)
+    plant.advance(1.0)
     truth = plant.truth()
     volts = plant.advance_sampled(500, PERIOD_S).mean(axis=0)
     for sensor, quantity, per_unit in (
@@ -112,7 +112,7 @@ def test_auto_zero_nulls_the_present_load(params: PlantParameters) -> None:
     plant = pressurised(params, "small")
     plant.inject("screw-jam")
     plant.set_valve_current(0.3 * params.valve.rated_current_a)
-    plant.advance(7.3)
+    plant.advance(1.0)
     j = _column(plant, "thrust_rod")
     loaded = plant.advance_sampled(100, PERIOD_S)[:, j].mean()
     removed = plant.auto_zero("thrust_rod")
@@ -154,12 +154,12 @@ def test_stuck_valve_ignores_its_current(params: PlantParameters) -> None:
     plant = pressurised(params, "small", article="none")
     plant.inject("valve-stuck", position=0.2)
     plant.set_valve_current(-params.valve.rated_current_a)
-    plant.advance(7.3)
+    plant.advance(0.05)
     truth = plant.truth()
     assert truth["spool_position"] == 0.2
     assert truth["nut_velocity_m_s"] > 0
     plant.clear_fault("valve-stuck")
-    plant.advance(7.3)
+    plant.advance(0.05)
     assert plant.truth()["spool_position"] < 0
 
 
@@ -168,9 +168,9 @@ def test_pressure_loss_collapses_the_supply_with_the_pump_running(
 ) -> None:
     plant = pressurised(params, settle_s=3.0)
     plant.schedule_fault(plant.time_s + 0.1, "pressure-loss")
-    plant.advance(7.3)
+    plant.advance(0.1)
     assert plant.supply_pressure_pa > 2400 * PSI
-    plant.advance(7.3)
+    plant.advance(1.0)
     assert plant.supply_pressure_pa < 100 * PSI
     assert "pressure-loss" in plant.active_faults
 
@@ -180,7 +180,7 @@ def test_flux_weakening_lowers_the_true_torque_constant(params: PlantParameters)
     plant.fit_cylinder(None)
     plant.inject("flux-weakening", fraction=0.7)
     plant.command_drive(DriveCommand(DriveMode.TORQUE, 10.0))
-    plant.advance(7.3)
+    plant.advance(0.05)
     truth = plant.truth()
     state = plant.drive_state()
     assert truth["motor_torque_nm"] == pytest.approx(0.7 * state.torque_nm, rel=1e-6)
@@ -235,7 +235,7 @@ def test_drive_state_reports_the_encoder_view_and_the_drive_torque(
     plant = Plant(params)
     plant.fit_cylinder(None)
     plant.command_drive(DriveCommand(DriveMode.VELOCITY, 30.0))
-    plant.advance(7.3)
+    plant.advance(0.3)
     state = plant.drive_state()
     truth = plant.truth()
     ratio = params.driveline.gear_ratio
