@@ -22,6 +22,7 @@ Two tables:
 from __future__ import annotations
 
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -125,14 +126,23 @@ def measure(depth: str) -> tuple[float, float]:
     return work()
 
 
-def _in_fresh_process(depth: str) -> tuple[float, float]:
-    """`measure(depth)` in a new interpreter, so no run inherits another's threads or heap."""
+def in_fresh_process(depth: str, tree: Path = ROOT) -> tuple[float, float]:
+    """`measure(depth)` in a new interpreter, so no run inherits another's threads or heap.
+
+    `tree` is the source tree measured: this one, or another revision's.
+    """
     code = (
         "import json, sys; from bench.bench_runner import measure;"
         " print(json.dumps(measure(sys.argv[1])))"
     )
+    environment = {**os.environ, "PYTHONPATH": str(tree)}
     finished = subprocess.run(
-        [sys.executable, "-c", code, depth], capture_output=True, text=True, cwd=ROOT, check=False
+        [sys.executable, "-c", code, depth],
+        capture_output=True,
+        text=True,
+        cwd=tree,
+        env=environment,
+        check=False,
     )
     if finished.returncode != 0:
         raise RuntimeError(f"benchmark {depth} failed: {finished.stderr.strip()[-500:]}")
@@ -149,7 +159,7 @@ def _interleaved_medians(depths: Sequence[tuple[str, str]]) -> list[tuple[str, f
     runs: list[list[tuple[float, float]]] = [[] for _ in depths]
     for _ in range(REPEATS):
         for runs_of_depth, (_, depth) in zip(runs, depths, strict=True):
-            runs_of_depth.append(_in_fresh_process(depth))
+            runs_of_depth.append(in_fresh_process(depth))
     return [
         (
             name,
