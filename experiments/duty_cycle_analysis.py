@@ -67,9 +67,8 @@ def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[st
 
 
 def _segment(data: LogData, name: str, series: str) -> tuple[np.ndarray, np.ndarray]:
-    t_s, values = data.step_series(series, name)
-    read = np.isfinite(values)
-    return t_s[read], values[read]
+    """The samples of `series` read within step `name`."""
+    return data.read_series(series, *data.span(data.step(name)))
 
 
 def _phase_lag(data: LogData, lead_in: float) -> dict[str, Any]:
