@@ -85,7 +85,7 @@ PARAMETERS = (
         "shock_width",
         "quantity",
         "80 ms",
-        "duration of the half-sine shock pulse (half a 6 Hz cycle)",
+        "duration of the half-sine shock pulse (about half a 6 Hz cycle, 83 ms)",
         unit="s",
         minimum=0.005,
     ),
