@@ -417,6 +417,7 @@ class Runner:
         self._unload_findings: set[str] = set()
         #: Blocking calls now running beside the loop (`_beside_the_loop`).
         self._calls_beside = 0
+        self._unwinding: list[tuple[threading.Thread, queue.Queue[tuple[bool, Any]]]] = []
         #: The safe-state procedure has asked the drive to stop.
         self._drive_stopping = False
         self._ticks = 0
@@ -545,6 +546,7 @@ class Runner:
             self._event("error", "exception", "runner", f"stand made safe after: {cause}")
             self._finish_step("aborted")
             self._make_safe(cause, interlock=True, tripped=True)
+            self._let_calls_unwind()
             self._final_handoff()
             raise
         self._finish_step(status if status != "completed" else None)
@@ -555,6 +557,7 @@ class Runner:
             lost_device=lost_device,
             lost_silent=lost_silent,
         )
+        self._let_calls_unwind()
         lateness = None
         try:
             lateness = self._lateness.summary() if self._lateness is not None else None
@@ -917,10 +920,9 @@ class Runner:
                     answer.put((False, exc))
                     raise
         except BaseException:
+            # the stand is made safe first; the call unwinds beside it and is waited for after
             loop_left.set()
-            worker.join(timeout=CALL_UNWIND_S)
-            if not finished.empty() and not (left := finished.get())[0]:
-                self._event("warning", "device", "runner", f"a call ended with the run: {left[1]}")
+            self._unwinding.append((worker, finished))
             raise
         finally:
             self._calls_beside -= 1
@@ -928,6 +930,26 @@ class Runner:
         if not ok:
             raise value
         return cast(T, value)
+
+    def _let_calls_unwind(self) -> None:
+        """Wait, once the stand is safe, for the calls beside the loop the run's end cut short.
+
+        Each is given `CALL_UNWIND_S` to finish what it must (a shunt switched
+        off); one still waiting then (an operator's unanswered prompt) is named.
+        """
+        while self._unwinding:
+            worker, finished = self._unwinding.pop()
+            worker.join(timeout=CALL_UNWIND_S)
+            if worker.is_alive():
+                self._event(
+                    "warning",
+                    "device",
+                    "runner",
+                    f"a call beside the loop had not returned {CALL_UNWIND_S:g} s after the"
+                    " stand was made safe",
+                )
+            elif not (left := finished.get())[0]:
+                self._event("warning", "device", "runner", f"a call ended with the run: {left[1]}")
 
     def _measure(self, channel: str, duration_s: float = 0.05) -> float:
         """Mean of a channel over a short stretch of ticks (the loops stay as they are)."""

@@ -976,6 +976,61 @@ def test_a_run_that_ends_during_a_call_beside_the_loop_lets_the_call_unwind() ->
     assert_safe(fake)
 
 
+def test_a_run_that_ends_during_a_call_still_blocked_goes_safe_without_waiting_for_it(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A prompt left unanswered when the run ends must not hold the valve where it was."""
+    monkeypatch.setattr("rig.runner.CALL_UNWIND_S", 30.0)
+    fake = FakeStand(STAND)
+    runner = Runner(
+        fake,
+        STAND,
+        Plan("test", (set_device("side", side_load_n=1000 * LBF),)),
+        options(paced=True),
+    )
+    valve_nulled = threading.Event()
+    released_by_the_safe_state: list[bool] = []
+    set_valve_current = fake.set_valve_current
+
+    def watch_for_null(current_a: float) -> None:
+        set_valve_current(current_a)
+        if runner.machine.state is RunState.SAFING and current_a == 0.0:
+            valve_nulled.set()
+
+    def operator_does_not_answer(load_n: float) -> None:
+        runner.terminate()  # SIGTERM while the prompt waits
+        released_by_the_safe_state.append(valve_nulled.wait(timeout=2.0))
+
+    fake.set_valve_current = watch_for_null  # type: ignore[method-assign]
+    fake.operator.set_side_load = operator_does_not_answer  # type: ignore[method-assign]
+    outcome = runner.execute()
+    assert outcome.status == "aborted" and "SIGTERM" in outcome.cause
+    assert released_by_the_safe_state == [True], "the safe state waited for the blocked call"
+    assert_safe(fake)
+
+
+def test_a_call_that_has_not_returned_after_the_safe_state_is_named_in_the_log(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr("rig.runner.CALL_UNWIND_S", 0.05)
+    fake = FakeStand(STAND)
+    plan = Plan("test", (set_device("side", side_load_n=1000 * LBF),))
+    runner = Runner(fake, STAND, plan, options(paced=True))
+    never_answered = threading.Event()
+
+    def operator_does_not_answer(load_n: float) -> None:
+        runner.terminate()
+        never_answered.wait(timeout=5.0)
+
+    fake.operator.set_side_load = operator_does_not_answer  # type: ignore[method-assign]
+    try:
+        outcome = runner.execute()
+    finally:
+        never_answered.set()
+    assert any("had not returned" in e.message for e in outcome.events)
+    assert_safe(fake)
+
+
 def test_ctrl_c_during_an_operator_call_beside_the_loop_holds_only_once_it_is_answered() -> None:
     """Two prompts at once would share the terminal: the hold's waits for the side-load one."""
     fake = FakeStand(STAND)
