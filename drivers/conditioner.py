@@ -31,6 +31,7 @@ damaged replies did. An `$ERR` other than E1 is an answer and raises
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -120,6 +121,8 @@ class ConditionerDriver:
         self.params = params
         self.name = name
         line.timeout = params.timeout_s
+        # the status poll and a zero or shunt check may ask from two threads at once
+        self._exchange = threading.Lock()
 
     def identify(self) -> ConditionerIdentity:
         """Model, firmware and slot count of the rack."""
@@ -183,7 +186,15 @@ class ConditionerDriver:
     # --- the exchange ----------------------------------------------------------------
 
     def _request(self, body: str, result_fields: int) -> list[str]:
-        """Send `body`, return the result fields of its `$OK` reply (at least `result_fields`)."""
+        """Send `body`, return the result fields of its `$OK` reply (at least `result_fields`).
+
+        One request and its reply at a time: another thread's request waits
+        rather than taking this one's reply off the line.
+        """
+        with self._exchange:
+            return self._exchange_once(body, result_fields)
+
+    def _exchange_once(self, body: str, result_fields: int) -> list[str]:
         damaged: list[str] = []
         for _ in range(self.params.retries + 1):
             self.line.reset_input_buffer()

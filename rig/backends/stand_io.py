@@ -223,6 +223,7 @@ class ConditionerAdapter:
         self._slots = dict(slots)
         self._background = background
         self._found_silent: list[str] = []
+        self._poll_failure: Exception | None = None
         self._lock = threading.Lock()
         self._busy = False
 
@@ -251,12 +252,16 @@ class ConditionerAdapter:
         )
 
     def poll(self) -> list[str]:
+        """The racks found silent since the last call; a failure of the poll itself is raised."""
         if not self._background:
             return self._poll_all()
         with self._lock:
             found, self._found_silent = self._found_silent, []
-            start = not self._busy
-            self._busy = True
+            failure, self._poll_failure = self._poll_failure, None
+            start = not self._busy and failure is None
+            self._busy = self._busy or start
+        if failure is not None:
+            raise failure
         if start:
             threading.Thread(
                 target=self._poll_in_background, name="rig-conditioner-poll", daemon=True
@@ -264,9 +269,15 @@ class ConditionerAdapter:
         return found
 
     def _poll_in_background(self) -> None:
-        silent = self._poll_all()
+        silent: list[str] = []
+        failure: Exception | None = None
+        try:
+            silent = self._poll_all()
+        except Exception as exc:  # handed to the loop's thread: the run ends on it, safely
+            failure = exc
         with self._lock:
             self._found_silent += silent
+            self._poll_failure = failure
             self._busy = False
 
     def _poll_all(self) -> list[str]:
@@ -274,9 +285,7 @@ class ConditionerAdapter:
         for name, driver in self._drivers.items():
             try:
                 driver.status(0)
-            except DriverSilentError:
-                silent.append(name)
-            except DeviceError:
+            except (DeviceError, OSError):  # no answer, a garbled one, or the port itself failed
                 silent.append(name)
         return silent
 

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import threading
+from collections.abc import Callable, Iterator
 
 import numpy as np
 import pytest
@@ -192,3 +193,28 @@ def test_the_stand_numbers_agree_with_the_shunt_formula() -> None:
     assert bridge_scale(2.0031e-3, 10.0, 499.2, 100_000).to_volts(100_000) == pytest.approx(
         10.0, rel=1e-3
     )
+
+
+def test_two_threads_asking_at_once_each_get_their_own_reply(
+    driver: ConditionerDriver, rack: BridgeRack
+) -> None:
+    """The background status poll and a shunt check share the line during a paced run."""
+    failures: list[Exception] = []
+
+    def ask(request: Callable[[], object]) -> None:
+        try:
+            for _ in range(40):
+                request()
+        except Exception as exc:
+            failures.append(exc)
+
+    threads = [
+        threading.Thread(target=ask, args=(lambda: driver.status(0),)),
+        threading.Thread(target=ask, args=(lambda: driver.set_shunt(1, not rack.shunt[1]),)),
+    ]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join(timeout=60.0)
+    assert failures == []
+    assert rack.shunt == [False, False], "forty switchings of the shunt, each one answered"
