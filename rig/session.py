@@ -276,7 +276,7 @@ def _set_up(
         can_cycle_rate_hz=stand.acquisition.can_cycle_rate_hz,
         late_tick_threshold=stand.acquisition.late_tick_threshold,
         yes=request.yes,
-        paced=request.realtime or request.backend == "hardware",
+        paced=_paced(request),
     )
     total_s = plan.duration_s
 
@@ -290,6 +290,11 @@ def _set_up(
     monitor = health_monitor(stand, runner.control_rate_hz)
     runner.monitor = monitor
     return runner, _groups(runner, stand, achieved_hz, monitor)
+
+
+def _paced(request: RunRequest) -> bool:
+    """A run paced by the wall clock (the hardware, or `--realtime`), whose tick never waits."""
+    return request.realtime or request.backend == "hardware"
 
 
 def _new_log(
@@ -315,7 +320,8 @@ def _new_log(
             panels=panels,
         )
         try:
-            return run_id, log_path, rrd_path, RunRecorder(log_path, info, groups)
+            recorder = RunRecorder(log_path, info, groups, wait_when_full=not _paced(request))
+            return run_id, log_path, rrd_path, recorder
         except FileExistsError:
             continue  # another run took the name between the check and the create
         except OSError as exc:

@@ -50,6 +50,7 @@ from rig.record.layout import FORMAT_NAME, FORMAT_VERSION
 from rig.record.recorder import (
     MIN_ROOM_BYTES,
     LogShortOfRoomError,
+    LogWriterBehindError,
     RecorderError,
     RecorderStats,
     RunRecorder,
@@ -76,6 +77,7 @@ __all__ = [
     "ClockedGroup",
     "LogShortOfRoomError",
     "LogWriter",
+    "LogWriterBehindError",
     "Panel",
     "RecorderError",
     "RecorderStats",

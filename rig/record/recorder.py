@@ -6,7 +6,9 @@ past `backlog_limit_bytes` the writer is behind, and the recorder records a
 `recorder-backlog` event (and `recorder-caught-up` when it drains again) but
 keeps every sample; past `stall_limit_bytes` the producer waits for room, the
 last resort, recorded once per backlog episode as a `recorder-stall` event
-(the `recorder-caught-up` event gives the total wait). Nothing is ever dropped.
+(the `recorder-caught-up` event gives the total wait). A paced run, whose
+tick must never wait, is told instead (`LogWriterBehindError`) and ends.
+Nothing is ever dropped.
 """
 
 from __future__ import annotations
@@ -44,6 +46,10 @@ class LogShortOfRoomError(RecorderError):
     """The log is close to filling its disk: the run must end, and the log can still close."""
 
 
+class LogWriterBehindError(RecorderError):
+    """A paced run's writer is so far behind that the tick would have to wait: the run ends."""
+
+
 @dataclass
 class _Block:
     group: str
@@ -79,17 +85,23 @@ class _ByteBoundedFifo:
     less, and each wake-up costs the tick a hand-over of the interpreter lock.
     """
 
-    def __init__(self, stall_limit_bytes: int, wake_bytes: int) -> None:
+    def __init__(self, stall_limit_bytes: int, wake_bytes: int, wait_when_full: bool) -> None:
         self._items: deque[tuple[_Item, int]] = deque()
         self._condition = threading.Condition()
         self._stall_limit_bytes = stall_limit_bytes
+        self._wait_when_full = wait_when_full
         self._wake_bytes = wake_bytes
         self._urgent = 0
         self.queued_bytes = 0
         self.peak_bytes = 0
 
+    @property
+    def let_past_limit(self) -> bool:
+        """Over the hard limit with a producer that may not wait for room."""
+        return self.queued_bytes > self._stall_limit_bytes and not self._wait_when_full
+
     def put(self, item: _Item, nbytes: int, urgent: bool = False) -> float:
-        """Queue an item, waiting only while over the hard limit; return the seconds waited."""
+        """Queue an item, waiting (if allowed) while over the hard limit; the seconds waited."""
         with self._condition:
             waited_s = self._wait_for_room()
             self._items.append((item, nbytes))
@@ -106,7 +118,7 @@ class _ByteBoundedFifo:
             return self._wait_for_room()
 
     def _wait_for_room(self) -> float:
-        if self.queued_bytes <= self._stall_limit_bytes:
+        if self.queued_bytes <= self._stall_limit_bytes or not self._wait_when_full:
             return 0.0
         start = time.monotonic()
         while self.queued_bytes > self._stall_limit_bytes:
@@ -178,7 +190,9 @@ class RunRecorder:
         backlog_limit_bytes: int = 64 << 20,
         stall_limit_bytes: int = 256 << 20,
         min_room_bytes: int = MIN_ROOM_BYTES,
+        wait_when_full: bool = True,
     ) -> None:
+        """`wait_when_full` False is for a paced run: over the stall limit it is told, not held."""
         if flush_interval_s <= 0:
             raise ValueError(f"flush_interval_s must be positive, got {flush_interval_s}")
         if not 0 < backlog_limit_bytes <= stall_limit_bytes:
@@ -191,8 +205,9 @@ class RunRecorder:
         self._samples_queued = dict.fromkeys(self._groups, 0)
         self._writer = LogWriter(self.path, info, groups)
         self._fifo = _ByteBoundedFifo(
-            stall_limit_bytes, wake_bytes=min(_WAKE_BYTES, backlog_limit_bytes)
+            stall_limit_bytes, min(_WAKE_BYTES, backlog_limit_bytes), wait_when_full
         )
+        self._behind_said = False
         self._backlog_limit_bytes = backlog_limit_bytes
         self._in_backlog = False
         self._stalled_this_episode = False
@@ -251,6 +266,14 @@ class RunRecorder:
             # once: the run that hears it ends, and its last samples and events still fit
             self._short_of_room_said = True
             raise LogShortOfRoomError(self._short_of_room)
+        if self._fifo.let_past_limit and not self._behind_said:
+            # once, likewise: the ending's samples and events are queued past the limit
+            self._behind_said = True
+            raise LogWriterBehindError(
+                f"the log's writer is {self._fifo.queued_bytes / 1e6:.1f} MB behind (a disk or"
+                " file system that no longer keeps up): the run ends rather than let the"
+                " tick wait for it"
+            )
 
     @property
     def failed(self) -> bool:

@@ -6,6 +6,7 @@ import json
 import shutil
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -18,6 +19,7 @@ from rig.record import (
     ClockedGroup,
     LogShortOfRoomError,
     LogWriter,
+    LogWriterBehindError,
     RecorderError,
     RunRecorder,
     append_results,
@@ -132,6 +134,47 @@ def test_a_slow_writer_is_reported_and_drops_nothing(
         np.testing.assert_array_equal(f["channels/x"][()], np.arange(n_blocks * block))
         kinds = {kind.decode() for kind in f["events"]["kind"]}
         assert {"recorder-backlog", "recorder-stall"} <= kinds
+
+
+def test_a_paced_run_s_recorder_never_holds_the_tick_and_says_once_that_the_writer_is_behind(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A writer that hangs (a dying disk) must not freeze the tick, nor the safe state after it."""
+    hung = threading.Event()
+    original = LogWriter.append_block
+
+    def hanging_append(self: LogWriter, group: str, values: np.ndarray, raw: object = None) -> None:
+        hung.wait(timeout=30.0)
+        original(self, group, values, raw)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(LogWriter, "append_block", hanging_append)
+    group = ClockedGroup("fast", "channels", 10_000.0, [ChannelSpec("x", "V")])
+    path = tmp_path / "paced.h5"
+    recorder = RunRecorder(
+        path,
+        synthetic_info("paced"),
+        [group],
+        backlog_limit_bytes=4_000,
+        stall_limit_bytes=8_000,
+        wait_when_full=False,
+    )
+    block = 100
+    told = []
+    try:
+        for index in range(200):
+            try:
+                recorder.append("fast", np.arange(index * block, (index + 1) * block, dtype=float))
+            except LogWriterBehindError as exc:
+                told.append((index, str(exc)))
+        recorder.event(0.0, "info", "safe", "runner", "stand safe")
+    finally:
+        hung.set()
+    recorder.close("aborted")
+    assert len(told) == 1 and "behind" in told[0][1], "told once, and the hand-off went on"
+    assert recorder.stats.stall_seconds == 0.0
+    with h5py.File(path, "r") as f:
+        np.testing.assert_array_equal(f["channels/x"][()], np.arange(200 * block))
+        assert b"stand safe" in f["events"]["message"][()].tolist()
 
 
 def test_a_close_that_waits_for_the_writer_logs_the_catch_up_before_closing(
