@@ -4,7 +4,8 @@ A campaign: each low-energy level (static hold, oscillation, small ringing
 transient) runs in quick succession and must pass its checks — no back-drive
 runaway, the spherical bearing still preloaded, no limit trip — before the
 next, stronger one. Then the stiff-arm startup transient (a decaying
-oscillation, 80 kip near 6 Hz by default) and, after an operator gate, the
+oscillation, 80 kip near 6 Hz by default, or a load profile measured in the
+stiff-arm tests, played as recorded) and, after an operator gate, the
 100 kip design shock. The motor holds the nut's position throughout with its
 torque limited to `holding_torque`, so the screw back-drives once the load
 overcomes what the motor may hold. A screw seized in its bearings shows as
@@ -17,6 +18,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import replace
 from itertools import pairwise
+from pathlib import Path
 from typing import Any
 
 from experiments.common import (
@@ -31,6 +33,7 @@ from experiments.common import (
 )
 from experiments.transient_analysis import analyze, level_check
 from rig.config import StandConfig
+from rig.errors import RigInputError
 from rig.params import Parameter, ParameterSet
 from rig.preview import Violation
 from rig.sequence import (
@@ -45,7 +48,18 @@ from rig.sequence import (
     gate,
     preflight,
 )
-from rig.waveforms import DecayingOscillation, Hold, Pulse, Ramp, Sequence, Sine
+from rig.waveforms import (
+    DecayingOscillation,
+    Hold,
+    Profile,
+    Pulse,
+    Ramp,
+    Sequence,
+    Sine,
+    Waveform,
+    load_profile,
+    split_profile_source,
+)
 
 CYLINDER = "large"
 
@@ -60,6 +74,13 @@ PARAMETERS = (
     ),
     Parameter(
         "peak_force", "quantity", "80 kip", "peak of the startup transient", unit="N", minimum=0.0
+    ),
+    Parameter(
+        "startup_profile",
+        "text",
+        "synthetic",
+        "startup transient: 'synthetic' (the ringing at peak_force) or a measured load played as"
+        " recorded, a CSV (t_s, force_lbf) or FILE.h5:/dataset in lbf",
     ),
     Parameter(
         "frequency",
@@ -206,6 +227,43 @@ def _transient(peak_n: float, params: ParameterSet) -> Sequence:
     return Sequence((ringing, Hold(0.0, params["settle_time"])))
 
 
+def _measured_startup(params: ParameterSet) -> Profile | None:
+    """The measured startup load `startup_profile` names (newtons), or None for the ringing."""
+    if params["startup_profile"] == "synthetic":
+        return None
+    path, dataset = split_profile_source(params["startup_profile"])
+    try:
+        return load_profile(path, dataset or "force_lbf", LBF_N, "lbf")
+    except RigInputError as exc:
+        raise RigInputError(f"parameter 'startup_profile': {exc}") from None
+
+
+def _peak_n(profile: Profile) -> float:
+    """The largest load of a profile, either way."""
+    low, high = profile.extremes()
+    return max(abs(low), abs(high))
+
+
+def _played_as_recorded(profile: Profile, params: ParameterSet) -> Waveform:
+    """From rest to the profile's first load and back at `load_rate`, then `settle_time`."""
+    first, last = float(profile.values[0]), float(profile.values[-1])
+    rate = params["load_rate"]
+    parts: list[Waveform] = []
+    if first != 0.0:
+        parts.append(Ramp.at_rate(0.0, first, rate))
+    parts.append(profile)
+    if last != 0.0:
+        parts.append(Ramp.at_rate(last, 0.0, rate))
+    parts.append(Hold(0.0, params["settle_time"]))
+    return Sequence(tuple(parts))
+
+
+def _startup_peak_n(params: ParameterSet) -> float:
+    """The startup transient's peak: `peak_force`, or the measured profile's largest load."""
+    measured = _measured_startup(params)
+    return params["peak_force"] if measured is None else _peak_n(measured)
+
+
 def _level_steps(index: int, peak_n: float, params: ParameterSet, stand: StandConfig) -> list[Step]:
     level = f"L{index + 1}"
     label = f"{level} ({kip(peak_n):.0f} kip)"
@@ -249,8 +307,9 @@ def build_plan(params: ParameterSet, stand: StandConfig) -> Plan:
     for index, peak_n in enumerate(params["levels"]):
         steps += _level_steps(index, peak_n, params, stand)
     startup = "startup"
-    steps.append(
-        _load_step(
+    measured = _measured_startup(params)
+    if measured is None:
+        startup_step = _load_step(
             f"startup transient ({kip(params['peak_force']):.0f} kip)",
             StepKind.PROFILE,
             _transient(params["peak_force"], params),
@@ -258,7 +317,17 @@ def build_plan(params: ParameterSet, stand: StandConfig) -> Plan:
             params,
             "peak_force",
         )
-    )
+    else:
+        startup_step = _load_step(
+            f"startup transient ({kip(_peak_n(measured)):.0f} kip measured,"
+            f" {Path(measured.source).name})",
+            StepKind.PROFILE,
+            _played_as_recorded(measured, params),
+            startup,
+            params,
+            "startup_profile",
+        )
+    steps.append(startup_step)
     steps.append(check("startup transient check", _gate(startup, params, stand), level=startup))
     if params["include_shock"] == "yes":
         shock = Sequence(
@@ -308,15 +377,17 @@ def validate(params: ParameterSet, stand: StandConfig) -> list[Violation]:
             Violation("levels", f"must rise from one level to the next, got {written}")
         )
     top_level = max(levels)
-    if top_level >= params["peak_force"]:
+    startup_n = _startup_peak_n(params)
+    startup = "peak_force" if params["startup_profile"] == "synthetic" else "the measured startup"
+    if top_level >= startup_n:
         violations.append(
             Violation(
                 "levels",
-                f"the highest level ({kip(top_level):.0f} kip) must stay below peak_force"
-                f" ({kip(params['peak_force']):.0f} kip): the campaign escalates",
+                f"the highest level ({kip(top_level):.0f} kip) must stay below {startup}"
+                f" ({kip(startup_n):.0f} kip): the campaign escalates",
             )
         )
-    if params["include_shock"] == "yes" and params["design_shock"] < params["peak_force"]:
+    if params["include_shock"] == "yes" and params["design_shock"] < startup_n:
         violations.append(
             Violation(
                 "design_shock", "the design shock must not be smaller than the startup transient"

@@ -185,6 +185,58 @@ def test_duty_cycle_plays_profiles_from_a_log_s_series(
     assert status == 2, "a force series is not a position profile"
 
 
+def write_startup_csv(path: Path, rows: list[tuple[float, float]]) -> Path:
+    path.write_text("t_s,force_lbf\n" + "".join(f"{t},{f}\n" for t, f in rows))
+    return path
+
+
+def test_a_measured_startup_transient_is_played_as_recorded_from_rest_and_back(
+    tmp_path: Path,
+) -> None:
+    """20 kip to 60 kip and down to 10 kip: ramps at load_rate join it to rest both ways."""
+    rows = [(0.0, 20_000.0), (0.1, 60_000.0), (0.3, -30_000.0), (0.5, 10_000.0)]
+    path = write_startup_csv(tmp_path / "startup.csv", rows)
+    overrides = (f"startup_profile={path}", "load_rate=100 kip/s", "settle_time=1 s")
+    prepared = prepare(RunRequest("transient", overrides=overrides))
+    (step,) = [s for s in prepared.plan.steps if s.name.startswith("startup transient (")]
+    assert step.name == "startup transient (60 kip measured, startup.csv)"
+    assert step.hydraulic is not None
+    waveform = step.hydraulic.waveform
+    ramp_in_s = 20_000.0 / 100_000.0
+    for t_s, force_lbf in rows:
+        assert waveform.sample(ramp_in_s + t_s) == pytest.approx(force_lbf * KIP_N / 1000)
+    assert waveform.sample(0.0) == 0.0
+    assert waveform.duration_s == pytest.approx(ramp_in_s + 0.5 + 10_000.0 / 100_000.0 + 1.0)
+    assert waveform.sample(waveform.duration_s) == 0.0
+
+
+def test_the_campaign_escalates_to_the_measured_startup_s_peak_not_peak_force(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = write_startup_csv(tmp_path / "startup.csv", [(0.0, 0.0), (0.1, -45_000.0), (0.2, 0.0)])
+    status, report = preview(capsys, "transient", "--set", f"startup_profile={path}")
+    assert status == 2
+    (refused,) = report["violations"]
+    assert (
+        refused["parameter"] == "levels" and "the measured startup (45 kip)" in refused["message"]
+    )
+    status, report = preview(
+        capsys, "transient", "--set", f"startup_profile={path}", "--set", "levels=10 kip, 25 kip"
+    )
+    assert status == 0, report["violations"]
+
+
+def test_a_startup_profile_that_cannot_be_read_is_refused_naming_the_parameter(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "startup.csv"
+    path.write_text("t_s,force_kip\n0,0\n0.1,50\n")
+    status = main(["preview", "transient", "--set", f"startup_profile={path}"])
+    assert status == 2
+    message = capsys.readouterr().err
+    assert "startup_profile" in message and "no column 'force_lbf'" in message
+
+
 def test_a_step_meant_to_outrun_the_pump_is_warned_about_not_refused(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
