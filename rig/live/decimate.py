@@ -48,7 +48,7 @@ class MinMaxDecimator:
         pending = np.concatenate([self._carry, values])
         n_buckets = len(pending) // self.bucket
         done = n_buckets * self.bucket
-        shaped = pending[:done].reshape(n_buckets, self.bucket, -1)
+        shaped = pending[:done].reshape(n_buckets, self.bucket, pending.shape[1])
         bucket_start = self._carry_start + np.arange(n_buckets, dtype=np.int64) * self.bucket
         self._carry = pending[done:]
         self._carry_start += done

@@ -65,7 +65,14 @@ def test_default_run_completes_with_its_results_in_the_log(
     assert report["experiment"] == experiment
     log = Path(report["log"])
     assert log.is_file() and Path(report["rrd"]).is_file()
-    stored = open_log(log).results()
+    run_log = open_log(log)
+    stored = run_log.results()
+    troubles = [
+        f"{event['kind']}: {event['message']}"
+        for event in run_log.events()
+        if event["severity"] in ("warning", "error", "trip") and event["kind"] != "preview"
+    ]
+    assert troubles == [], "a default run logs no trouble beyond the preview's warnings"
     assert stored["verdict"] == report["results"]["verdict"]
     assert unmeasured(report["results"]) == MAY_BE_NULL.get(experiment, [])
     assert stored["run_status"] == "completed"

@@ -164,6 +164,15 @@ def test_a_flat_bucket_is_one_point_and_a_nan_hides_no_peak() -> None:
     assert values.tolist() == [3.0, 1.0, 9.0]
 
 
+def test_an_empty_block_gives_no_points_and_leaves_the_carry_as_it_was() -> None:
+    decimator = MinMaxDecimator(3, 10)
+    assert [len(i) for i, _ in decimator.add(0, np.ones((4, 3)))] == [0, 0, 0]
+    assert [len(i) for i, _ in decimator.add(4, np.empty((0, 3)))] == [0, 0, 0]
+    assert [i.tolist() for i, _ in decimator.add(4, np.ones((6, 3)))] == [[0], [0], [0]]
+    empty_start = MinMaxDecimator(2, 10)
+    assert [len(i) for i, _ in empty_start.add(0, np.empty((0, 2)))] == [0, 0]
+
+
 def test_decimation_does_not_depend_on_how_blocks_are_cut() -> None:
     signal = np.random.default_rng(2).normal(size=(10_000, 1))
     whole = MinMaxDecimator(1, 25).add(0, signal)[0]
