@@ -537,11 +537,11 @@ class Runner:
             interlock = exc.device != "drive" or self._motor.enabled
             lost_device, lost_silent = exc.device, isinstance(exc, DeviceSilentError)
             self._event("trip", "device", exc.device, cause)
-        except Exception as exc:
+        except (Exception, SystemExit) as exc:  # a sys.exit() in experiment code is an error too
             status, cause, interlock = "aborted", f"{type(exc).__name__}: {exc}", True
             where = traceback.format_exception_only(type(exc), exc)[-1].strip()
             self._event("error", "exception", "runner", f"stand made safe after: {where}")
-        except BaseException as exc:  # KeyboardInterrupt, SystemExit: the stand first, then go on
+        except BaseException as exc:  # KeyboardInterrupt: the stand first, then go on
             cause = f"{type(exc).__name__} ({exc})" if str(exc) else type(exc).__name__
             self._event("error", "exception", "runner", f"stand made safe after: {cause}")
             self._finish_step("aborted")
@@ -1598,12 +1598,13 @@ class Runner:
             self._poll_requests()  # a hold already due is held (and asked about) first
         answered = threading.Event()
         result: list[bool] = []
+        failure: list[Exception] = []
 
         def ask() -> None:
             try:
                 result.append(self.io.operator.confirm(prompt))
-            except Exception:
-                result.append(False)
+            except Exception as exc:  # raised on the loop's thread: not an operator's no
+                failure.append(exc)
             answered.set()
 
         with self._lock:
@@ -1621,6 +1622,8 @@ class Runner:
         finally:
             self._asking = False
             self.io.pace_realtime(False)
+        if failure:
+            raise failure[0]
         if self.progress is not None and self._current_step is not None:
             self.progress(self.time_s, self._current_step.name)  # a display that stepped aside
         return bool(result and result[0])

@@ -312,6 +312,33 @@ def test_gate_declined_without_yes() -> None:
     assert_safe(fake)
 
 
+def test_a_prompt_that_fails_is_logged_as_its_failure_not_as_the_operator_s_no() -> None:
+    fake = FakeStand(STAND)
+
+    def terminal_gone(prompt: str) -> bool:
+        raise OSError("the terminal went away")
+
+    fake.operator.confirm = terminal_gone  # type: ignore[method-assign]
+    plan = Plan("test", (gate("really?", "Apply the design shock?", destructive=True),))
+    outcome = Runner(fake, STAND, plan, options(yes=False)).execute()
+    assert outcome.status == "aborted"
+    assert outcome.cause == "OSError: the terminal went away"
+    assert not any("declined" in event.message for event in outcome.events)
+    assert_safe(fake)
+
+
+def test_a_sys_exit_in_experiment_code_ends_the_run_aborted_like_any_error() -> None:
+    """It must not pass for a clean exit: the run returns its outcome, and the CLI exits 1."""
+    fake = FakeStand(STAND)
+
+    def leaves(context: object) -> CheckResult:
+        raise SystemExit(0)
+
+    outcome = Runner(fake, STAND, Plan("test", (check("level 1", leaves),)), options()).execute()
+    assert outcome.status == "aborted" and outcome.cause.startswith("SystemExit")
+    assert_safe(fake)
+
+
 @pytest.mark.parametrize(
     ("yes", "answered_by"), [(True, "--yes (nobody was asked)"), (False, "the operator")]
 )
