@@ -462,7 +462,7 @@ def _analyze(
     """
     try:
         results = dict(prepared.experiment.analyze(log_path, prepared.params, prepared.stand))
-    except (Exception, KeyboardInterrupt) as exc:
+    except (Exception, KeyboardInterrupt, SystemExit) as exc:
         message = (
             str(exc) or "interrupted (Ctrl-C)"
             if isinstance(exc, KeyboardInterrupt)

@@ -13,8 +13,6 @@ Nothing is ever dropped.
 
 from __future__ import annotations
 
-import resource
-import shutil
 import threading
 import time
 from collections import deque
@@ -28,7 +26,7 @@ import numpy as np
 
 from rig.record import layout
 from rig.record.spec import ClockedGroup, RunInfo
-from rig.record.writer import LogWriter
+from rig.record.writer import LogWriter, room_bytes
 
 #: Bytes the writer takes from the FIFO at a time: consecutive blocks of one
 #: group are joined up to this size so HDF5 sees few, large writes.
@@ -159,20 +157,6 @@ def _is_urgent(item: _Item) -> bool:
 #: Room left for a log below which its run is ended while the log can still be closed
 #: whole: a minute of the fastest scan the stand records (13 channels at 25 kHz), and more.
 MIN_ROOM_BYTES = 128 << 20
-
-
-def room_bytes(folder: str | Path, log: str | Path | None = None) -> int:
-    """Bytes a log in `folder` may still grow by: the disk's free space, and the file-size limit.
-
-    The process's file-size limit (`ulimit -f`) caps one file as a full disk caps
-    them all; `log` is the file already being written, whose size counts against it.
-    """
-    room = shutil.disk_usage(folder).free
-    limit, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
-    if limit != resource.RLIM_INFINITY:
-        size = Path(log).stat().st_size if log is not None and Path(log).exists() else 0
-        room = min(room, limit - size)
-    return max(0, room)
 
 
 class RunRecorder:

@@ -11,6 +11,8 @@ import contextlib
 import errno
 import functools
 import os
+import resource
+import shutil
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -259,7 +261,7 @@ class LogWriter:
 
     def write_results(self, results: Mapping[str, Any]) -> None:
         """Store the analysis results as groups/attrs/datasets and as JSON text."""
-        _store_results(self._file, results)
+        _store_results(self._file, results, to_json(results))
 
     def flush(self) -> None:
         """Write everything so far to disk: after this a crash loses nothing before it."""
@@ -354,26 +356,68 @@ def _null_device() -> int:
     return os.open(os.devnull, os.O_WRONLY)
 
 
+#: Room a log's results are given beyond their JSON text, several times over: HDF5's
+#: objects for the tree, the JSON copy itself and the file's metadata.
+RESULTS_ROOM_BYTES = 1 << 20
+
+
+def room_bytes(folder: str | Path, log: str | Path | None = None) -> int:
+    """Bytes a log in `folder` may still grow by: the disk's free space, and the file-size limit.
+
+    The process's file-size limit (`ulimit -f`) caps one file as a full disk caps
+    them all; `log` is the file already being written, whose size counts against it.
+    """
+    room = shutil.disk_usage(folder).free
+    limit, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
+    if limit != resource.RLIM_INFINITY:
+        size = Path(log).stat().st_size if log is not None and Path(log).exists() else 0
+        room = min(room, limit - size)
+    return max(0, room)
+
+
 def append_results(path: str | Path, results: Mapping[str, Any]) -> None:
     """Write (or replace) the analysis results of a closed log.
 
     The analysis of a run reads its finished log, so its results arrive after
     `close`; this reopens the file just long enough to add `/results` and
-    `/results_json`. `/status` is left as the run ended.
+    `/results_json`. `/status` is left as the run ended. Results the JSON
+    copy cannot hold, or a disk without room for them, are refused before
+    the file is opened; a write that fails all the same lets go of the file
+    without writing more, so the log stays as its close left it.
     """
-    with h5py.File(path, "r+", libver=layout.LIBVER_BOUNDS) as file:
+    path = Path(path)
+    text = to_json(results)
+    needed = 4 * len(text.encode()) + RESULTS_ROOM_BYTES
+    room = room_bytes(path.parent, path)
+    if room < needed:
+        raise OSError(
+            errno.ENOSPC,
+            f"{room / 1e6:.1f} MB of room left for the log, the results need about"
+            f" {needed / 1e6:.1f} MB",
+            str(path),
+        )
+    file = h5py.File(path, "r+", libver=layout.LIBVER_BOUNDS)
+    try:
+        descriptor = _OpenDescriptor.of(file)
+    except BaseException:
+        file.close()
+        raise
+    try:
         if file.attrs.get("format") != layout.FORMAT_NAME:
             raise ValueError(f"{path} is not a rig log")
-        _store_results(file, results)
+        _store_results(file, results, text)
+    except BaseException:
+        # what HDF5 still holds of a failed write goes nowhere: the log keeps its close
+        with contextlib.suppress(OSError):
+            descriptor.point_at_null_device()
+        with contextlib.suppress(Exception):
+            file.close()
+        raise
+    file.close()
 
 
-def _store_results(file: h5py.File, results: Mapping[str, Any]) -> None:
-    """Replace `/results` (groups/attrs/datasets) and its JSON copy `/results_json`.
-
-    The JSON copy is made first: results it cannot hold are refused before
-    the earlier ones are removed.
-    """
-    text = to_json(results)
+def _store_results(file: h5py.File, results: Mapping[str, Any], text: str) -> None:
+    """Replace `/results` (groups/attrs/datasets) and its JSON copy `/results_json` (`text`)."""
     for path in (layout.RESULTS_PATH, layout.RESULTS_JSON_PATH):
         if path in file:
             del file[path]

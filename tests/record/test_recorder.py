@@ -14,6 +14,7 @@ import h5py
 import numpy as np
 import pytest
 
+import rig.record.writer
 from rig.record import (
     ChannelSpec,
     ClockedGroup,
@@ -338,6 +339,41 @@ def test_results_can_be_added_to_a_closed_log(tmp_path: Path) -> None:
         foreign = tmp_path / "foreign.h5"
         h5py.File(foreign, "w").close()
         append_results(foreign, {})
+
+
+def test_results_that_fail_to_write_leave_the_log_as_it_was(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A disk that fills during the write: the earlier results stay, nothing half-written."""
+    path = tmp_path / "closed.h5"
+    write_synthetic_run(path, 0.5, status="completed")
+    append_results(path, {"verdict": "pass", "fit": {"coulomb_in_lbf": 4.1}})
+    write_tree = rig.record.writer._write_tree
+
+    def disk_fills(group: h5py.Group, results: object) -> None:
+        write_tree(group, {"partial": 1.0})
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(rig.record.writer, "_write_tree", disk_fills)
+    with pytest.raises(OSError, match="No space left"):
+        append_results(path, {"verdict": "fail"})
+    with h5py.File(path, "r") as f:
+        assert f["status"][()] == b"completed"
+        assert json.loads(f["results_json"][()])["verdict"] == "pass"
+        assert f["results/fit"].attrs["coulomb_in_lbf"] == 4.1
+        assert "partial" not in f["results"].attrs
+
+
+def test_results_without_room_on_the_disk_are_refused_before_the_log_is_opened(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = tmp_path / "closed.h5"
+    write_synthetic_run(path, 0.5, status="completed")
+    before = path.read_bytes()
+    monkeypatch.setattr(rig.record.writer, "room_bytes", lambda folder, log=None: 100_000)
+    with pytest.raises(OSError, match=r"0\.1 MB of room left for the log"):
+        append_results(path, {"verdict": "pass"})
+    assert path.read_bytes() == before
 
 
 def test_reopening_the_file_mid_run_loses_nothing(tmp_path: Path) -> None:

@@ -180,6 +180,19 @@ def test_ctrl_c_during_the_analysis_ends_only_the_analysis(
         assert log["status"][()].decode() == "completed"
 
 
+def test_a_sys_exit_in_the_analysis_is_an_analysis_error_not_a_clean_exit(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def leaves(*args: object) -> dict[str, object]:
+        raise SystemExit(0)
+
+    monkeypatch.setattr(ExperimentDefinition, "analyze", leaves)
+    result = short_run(tmp_path)
+    assert result.status == "completed"
+    assert result.analysis_error == "SystemExit: 0"
+    assert result.exit_status() == 1
+
+
 def test_ctrl_c_before_the_loop_starts_leaves_the_log_aborted(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
