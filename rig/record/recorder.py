@@ -450,7 +450,28 @@ class RunRecorder:
         except BaseException as exc:
             self._error = exc
             self._fifo.release(self._fifo.queued_bytes)
-            self._writer.abandon()
+            if not self._close_after_failure(exc):
+                self._writer.abandon()
+
+    def _close_after_failure(self, exc: BaseException) -> bool:
+        """Close the log as aborted, saying why, after a failure that was not the file's own.
+
+        An I/O failure (an OSError, or the RuntimeError h5py raises for one) or
+        running out of memory leaves the file as its last flush did: writing
+        more could spoil it. Any other failure, of the writer's own code, leaves
+        a sound file that can take one last event and its status. True once closed.
+        """
+        if isinstance(exc, OSError | RuntimeError | MemoryError) or not isinstance(exc, Exception):
+            return False
+        t_s = max((self.time_s(name) for name in self._groups), default=0.0)
+        message = f"the log's writer failed ({type(exc).__name__}: {exc}); nothing later is in it"
+        row = np.array([(t_s, "error", "recording", "recorder", message)], layout.EVENT_DTYPE)
+        try:
+            self._writer.add_events(row)
+            self._writer.close("aborted")
+        except Exception:
+            return False
+        return True
 
 
 def _wants_float64(group: ClockedGroup) -> bool:

@@ -272,6 +272,38 @@ def test_a_failed_writer_has_let_go_of_the_file_before_close_returns(
     assert let_go == [True]
 
 
+def test_a_bug_in_the_writer_closes_the_log_aborted_with_the_reason_in_its_events(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Not an I/O failure: the file is sound, so it says why it stops and is closed whole."""
+    original = LogWriter.append_block
+    calls = []
+
+    def second_block_breaks(
+        self: LogWriter, group: str, values: np.ndarray, raw: object = None
+    ) -> None:
+        calls.append(group)
+        if len(calls) == 2:
+            raise ValueError("a bug in the writer")
+        original(self, group, values, raw)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(LogWriter, "append_block", second_block_breaks)
+    path = tmp_path / "bug.h5"
+    recorder = RunRecorder(path, synthetic_info("b"), stand_groups())
+    recorder.append("control", np.zeros((5, 11)))
+    recorder.flush()
+    recorder.append("control", np.ones((5, 11)))
+    while not recorder.failed:
+        time.sleep(0.01)
+    with pytest.raises(RecorderError, match="a bug in the writer"):
+        recorder.close("completed")
+    with h5py.File(path, "r") as f:
+        assert f["status"][()] == b"aborted"
+        (message,) = [m.decode() for m in f["events"]["message"]]
+        assert message.startswith("the log's writer failed (ValueError: a bug in the writer)")
+        assert f["control"][next(iter(f["control"]))].shape == (5,)
+
+
 def test_a_long_run_has_no_gaps(tmp_path: Path) -> None:
     """Ten simulated minutes at the stand's default scan rate: every sample, in order."""
     path = tmp_path / "long.h5"
