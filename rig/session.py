@@ -190,8 +190,10 @@ def run(
         try:
             live: LiveView | None = None
             try:
-                live = _live_view(rrd_path, run_id, groups, _panels(prepared), request.view)
-                outcome, before_the_run = _execute(runner, recorder, live, prepared)
+                live, live_failure = _live_view(
+                    rrd_path, run_id, groups, _panels(prepared), request.view
+                )
+                outcome, before_the_run = _execute(runner, recorder, live, live_failure, prepared)
             except BaseException:
                 # the stand is safe (the runner safes it before anything leaves it); close
                 # what was opened so that the log says the run was aborted, then go on
@@ -348,18 +350,27 @@ def _panels(prepared: Prepared) -> list[Panel]:
 
 
 def _execute(
-    runner: Runner, recorder: RunRecorder, live: LiveView, prepared: Prepared
+    runner: Runner,
+    recorder: RunRecorder,
+    live: LiveView | None,
+    live_failure: str | None,
+    prepared: Prepared,
 ) -> tuple[RunOutcome, list[Event]]:
     """What came before the run logged and shown, then the runner's whole run."""
     # What the runner said while the acquisition was set up came before the log.
     for event in runner.events:
         _tell(recorder, live, event)
-    runner.sinks.extend([recorder, live])
+    runner.sinks.extend([recorder] if live is None else [recorder, live])
     runner.cycle_sink = recorder
-    before_the_run = [
+    before_the_run: list[Event] = []
+    if live_failure is not None:
+        message = f"the live view could not start ({live_failure}); the log has the whole run"
+        before_the_run.append(Event(0.0, "warning", "live-view", "live view", message))
+    before_the_run += [
         Event(0.0, "warning", "preview", warning.step or "plan", warning.message)
         for warning in prepared.check.warnings
-    ] + [
+    ]
+    before_the_run += [
         Event(
             0.0,
             "info",
@@ -585,8 +596,12 @@ def health_monitor(stand: StandConfig, control_rate_hz: float) -> TickMonitor:
 
 def _live_view(
     rrd_path: Path, run_id: str, groups: list[ClockedGroup], panels: list[Panel], view: bool
-) -> LiveView:
-    return LiveView(rrd_path, run_id, groups, panels=panels or None, view=view)
+) -> tuple[LiveView | None, str | None]:
+    """The run's live view, or None and why when it cannot start: the run goes on without it."""
+    try:
+        return LiveView(rrd_path, run_id, groups, panels=panels or None, view=view), None
+    except Exception as exc:
+        return None, f"{type(exc).__name__}: {exc}"
 
 
 #: GIL hand-over interval while a paced run ticks: another thread holding the

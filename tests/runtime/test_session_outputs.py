@@ -444,3 +444,22 @@ def test_without_operator_the_log_names_the_login_even_with_no_user_variable(
     with h5py.File(log, "r") as handle:
         assert handle.attrs["operator"] == pwd.getpwuid(os.getuid()).pw_name
         assert handle.attrs["seed"] == 0  # a simulated run's noise seed, 0 unless --seed
+
+
+def test_a_live_view_that_cannot_start_leaves_the_run_to_go_on_and_says_so_in_the_log(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The view is not essential: as one that fails during the run, it is only noted."""
+
+    def cannot_start(*args: object, **kwargs: object) -> LiveView:
+        raise RuntimeError("the Rerun recording stream could not be created")
+
+    monkeypatch.setattr(rig.session, "LiveView", cannot_start)
+    result = short_run(tmp_path)
+    assert result.status == "completed" and result.exit_status() == 0
+    with h5py.File(result.log, "r") as log:
+        messages = [m.decode() for m in log["events"]["message"]]
+    assert any(
+        m.startswith("the live view could not start (RuntimeError: the Rerun") for m in messages
+    )
+    assert any(event.kind == "live-view" for event in result.events)
