@@ -20,12 +20,19 @@ six; c_L can be told apart from the efficiencies only by assuming one of
 them, so the apparent efficiencies L/k_d and k_b/L are reported as such.
 scipy.optimize.least_squares fits the six; their 95 % intervals come from
 the Jacobian at the optimum (residual variance times (JᵀJ)⁻¹).
+
+The same motor-driven points are read twice more, with the torque measured
+the other ways the stand allows: the motor's (the drive's torque, from its
+current: what a controller without a torque sensor knows) and the nut's
+reaction on the torque arms (the two cells' forces times the arm radius).
+Each is fitted with the same law and compared with the in-line sensor at
+every point; the motor's reading differs from it by the motor's own losses.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -75,10 +82,38 @@ def friction_torque(params: np.ndarray, speed: np.ndarray, force: np.ndarray) ->
     return sign * capacity + viscous * speed
 
 
+#: Reads a step window's torque, N*m, from the log (empty when the log has none there).
+TorqueReading = Callable[[LogData, float, float], np.ndarray]
+
+
+def inline_torque_nm(data: LogData, t0_s: float, t1_s: float) -> np.ndarray:
+    """The in-line torque sensor."""
+    return data.series("shaft_torque", t0_s, t1_s)[1] * IN_LBF_NM
+
+
+def motor_torque_nm(data: LogData, t0_s: float, t1_s: float) -> np.ndarray:
+    """The drive's own torque reading (from its current), the samples it was read."""
+    return data.read_series("motor_torque", t0_s, t1_s)[1]
+
+
+def nut_reaction_torque(radius_m: float) -> TorqueReading:
+    """The nut's reaction: the two torque-arm cells' forces at `radius_m` from the screw axis."""
+
+    def reading(data: LogData, t0_s: float, t1_s: float) -> np.ndarray:
+        _, first = data.series("torque_arm_1", t0_s, t1_s)
+        _, second = data.series("torque_arm_2", t0_s, t1_s)
+        size = min(first.size, second.size)
+        return (first[:size] + second[:size]) * LBF_N * radius_m
+
+    return reading
+
+
 def steady_points(
-    data: LogData, prefixes: Sequence[str] = ("drive ", "backdrive ")
+    data: LogData,
+    prefixes: Sequence[str] = ("drive ", "backdrive "),
+    torque: TorqueReading = inline_torque_nm,
 ) -> list[SteadyPoint]:
-    """The steady middle of every completed speed and back-drive step."""
+    """The steady middle of every completed speed and back-drive step, torque as `torque` reads."""
     points = []
     rev_to_rad = 2 * math.pi
     for row in data.steps:
@@ -89,15 +124,15 @@ def steady_points(
         window = (t0 + STEADY_WINDOW[0] * (t1 - t0), t0 + STEADY_WINDOW[1] * (t1 - t0))
         _, speed = data.series("screw_speed", *window)
         _, force = data.series("thrust_bearing", *window)
-        _, torque = data.series("shaft_torque", *window)
-        if min(speed.size, force.size, torque.size) == 0:
+        torque_nm = torque(data, *window)
+        if min(speed.size, force.size, torque_nm.size) == 0:
             continue
         points.append(
             SteadyPoint(
                 name,
                 float(np.mean(speed)) * rev_to_rad,
                 float(np.mean(force)) * LBF_N,
-                float(np.mean(torque)) * IN_LBF_NM,
+                float(np.mean(torque_nm)),
             )
         )
     return points
@@ -173,21 +208,61 @@ def fit_linear(points: Sequence[SteadyPoint]) -> dict[str, Any]:
     }
 
 
-def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[str, Any]:
-    """Fit the angular-drive law (motor-driven steps) and the linear-drive law (back-driving)."""
-    lead_m_per_rad = stand.screw.lead_m / (2 * math.pi)
-    with LogData(log_path) as data:
-        angular = steady_points(data, ("drive ",))
-        linear = steady_points(data, ("backdrive ",))
-    result = fit(angular, lead_m_per_rad)
-    values = {name: entry["value"] for name, entry in result["parameters"].items()}
-    result["stand_units"] = {
+def _stand_units(parameters: dict[str, Any]) -> dict[str, float]:
+    """The fitted law in the stand's units (in*lbf, rad/s, in*lbf per lbf)."""
+    values = {name: entry["value"] for name, entry in parameters.items()}
+    return {
         "coulomb_torque_in_lbf": values["coulomb_torque_nm"] / IN_LBF_NM,
         "stribeck_torque_in_lbf": values["stribeck_torque_nm"] / IN_LBF_NM,
         "stribeck_speed_rad_s": values["stribeck_speed_rad_s"],
         "viscous_in_lbf_s_per_rad": values["viscous_nm_s_per_rad"] / IN_LBF_NM,
         "driving_slope_in_lbf_per_lbf": values["driving_slope_m"] / 0.0254,
         "backdriving_slope_in_lbf_per_lbf": values["backdriving_slope_m"] / 0.0254,
+    }
+
+
+def compare_torque_source(
+    reference: Sequence[SteadyPoint], other: Sequence[SteadyPoint], lead_m_per_rad: float
+) -> dict[str, Any]:
+    """Another torque reading of the same steps: its difference from the in-line one, and its fit.
+
+    Only steps both readings have are compared; a fit the points cannot carry
+    is reported as not fitted rather than raised.
+    """
+    by_step = {point.step: point for point in reference}
+    shared = [point for point in other if point.step in by_step]
+    difference_in_lbf = np.array(
+        [(point.torque_nm - by_step[point.step].torque_nm) / IN_LBF_NM for point in shared]
+    )
+    result: dict[str, Any] = {"points": len(shared)}
+    if not shared:
+        return result | {"verdict": "not measured"}
+    result["mean_difference_in_lbf"] = float(np.mean(difference_in_lbf))
+    result["rms_difference_in_lbf"] = float(np.sqrt(np.mean(difference_in_lbf**2)))
+    try:
+        fitted = fit(shared, lead_m_per_rad)
+    except ValueError as exc:
+        return result | {"verdict": f"not fitted: {exc}"}
+    result["stand_units"] = _stand_units(fitted["parameters"])
+    result["rms_residual_nm"] = fitted["rms_residual_nm"]
+    result["verdict"] = "fitted" if fitted["converged"] else "fit did not converge"
+    return result
+
+
+def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[str, Any]:
+    """Fit the angular-drive law (motor-driven steps) and the linear-drive law (back-driving)."""
+    lead_m_per_rad = stand.screw.lead_m / (2 * math.pi)
+    with LogData(log_path) as data:
+        angular = steady_points(data, ("drive ",))
+        linear = steady_points(data, ("backdrive ",))
+        by_motor = steady_points(data, ("drive ",), motor_torque_nm)
+        by_nut = steady_points(data, ("drive ",), nut_reaction_torque(stand.torque_arm.radius_m))
+    result = fit(angular, lead_m_per_rad)
+    values = {name: entry["value"] for name, entry in result["parameters"].items()}
+    result["stand_units"] = _stand_units(result["parameters"])
+    result["torque_sources"] = {
+        "motor_current": compare_torque_source(angular, by_motor, lead_m_per_rad),
+        "nut_reaction": compare_torque_source(angular, by_nut, lead_m_per_rad),
     }
     result["apparent_efficiency_driving"] = lead_m_per_rad / values["driving_slope_m"]
     result["apparent_efficiency_backdriving"] = values["backdriving_slope_m"] / lead_m_per_rad

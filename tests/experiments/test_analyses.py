@@ -653,6 +653,8 @@ SPIN_UP_S = 0.04
 #: noise that dithers the codes the plan's points pin it to about ±15 % only; five times
 #: that they pin to a few per cent.
 VISCOUS_NM_S_PER_RAD = 0.1 * IN_LBF_NM
+#: The motor's own viscous loss: its torque reading exceeds the shaft's by this times ω.
+MOTOR_VISCOUS_NM_S_PER_RAD = 0.05
 
 
 def friction_truth() -> dict[str, float]:
@@ -698,8 +700,14 @@ def backdrive_force_n(truth: dict[str, float], speed: float, motor_torque_nm: fl
 
 
 def friction_signals(plan: Plan, spans: list[StepSpan], truth: dict[str, float]) -> Signals:
-    """Speed, axial load and shaft torque of each step, spun up from rest at its start."""
+    """Speed, axial load and the three torque readings of each step, spun up from rest.
+
+    The motor's reading is the shaft's plus the motor's own viscous loss; the
+    torque arms' two cells share the nut's steady reaction, the shaft torque.
+    """
     speed_pieces, force_pieces, torque_pieces = [], [], []
+    motor_pieces, arm_pieces = [], []
+    arm_radius_m = stand().torque_arm.radius_m
     for span in spans:
         if span.index < 0:
             continue
@@ -726,9 +734,18 @@ def friction_signals(plan: Plan, spans: list[StepSpan], truth: dict[str, float])
             spin_up = SPIN_INERTIA_KG_M2 * speed / SPIN_UP_S * np.exp(-tau / SPIN_UP_S)
             return (torque + spin_up) / IN_LBF_NM
 
+        def motor(tau: np.ndarray, speed: float = speed, torque: float = torque) -> np.ndarray:
+            spin_up = SPIN_INERTIA_KG_M2 * speed / SPIN_UP_S * np.exp(-tau / SPIN_UP_S)
+            return torque + spin_up + MOTOR_VISCOUS_NM_S_PER_RAD * TWO_PI * spin(tau, speed)
+
+        def arm(tau: np.ndarray, torque: float = torque) -> np.ndarray:
+            return np.full(tau.shape, torque / (2 * arm_radius_m) * LBF_PER_N)
+
         speed_pieces.append((span, spin))
         force_pieces.append((span, push))
         torque_pieces.append((span, twist))
+        motor_pieces.append((span, motor))
+        arm_pieces.append((span, arm))
     load_lbf = hydraulic_command(plan, spans, LBF_PER_N)
     moving = piecewise(force_pieces, math.nan)
 
@@ -741,7 +758,9 @@ def friction_signals(plan: Plan, spans: list[StepSpan], truth: dict[str, float])
         "thrust_bearing": axial_lbf,
         "thrust_rod": axial_lbf,
         "shaft_torque": piecewise(torque_pieces),
-        "motor_torque": piecewise(torque_pieces),
+        "motor_torque": piecewise(motor_pieces),
+        "torque_arm_1": piecewise(arm_pieces),
+        "torque_arm_2": piecewise(arm_pieces),
     }
 
 
@@ -779,7 +798,12 @@ def test_friction_fit_recovers_the_law(tmp_path: Path) -> None:
         plan,
         spans,
         friction_signals(plan, spans, truth),
-        noise={"shaft_torque": 2.5, "thrust_bearing": 35.0},
+        noise={
+            "shaft_torque": 2.5,
+            "thrust_bearing": 35.0,
+            "torque_arm_1": 0.5,
+            "torque_arm_2": 0.5,
+        },
     )
 
     results = experiment.analyze(log, params, stand_config)
@@ -816,6 +840,30 @@ def test_friction_fit_recovers_the_law(tmp_path: Path) -> None:
     ):
         assert linear[name]["value"] == pytest.approx(expected, rel=0.03), name
         assert within_interval(expected, linear[name]), name
+
+    # The motor's reading carries its own viscous loss on top of the screw's; the torque
+    # arms read the nut's reaction, the same law as the in-line sensor.
+    sources = results["torque_sources"]
+    motor, nut = sources["motor_current"], sources["nut_reaction"]
+    assert motor["points"] == nut["points"] == results["angular_points"]
+    assert motor["verdict"] == nut["verdict"] == "fitted"
+    viscous_in_lbf = truth["viscous_nm_s_per_rad"] / IN_LBF_NM
+    motor_viscous_in_lbf = MOTOR_VISCOUS_NM_S_PER_RAD / IN_LBF_NM
+    assert motor["stand_units"]["viscous_in_lbf_s_per_rad"] == pytest.approx(
+        viscous_in_lbf + motor_viscous_in_lbf, rel=0.03
+    )
+    coulomb_in_lbf = truth["coulomb_torque_nm"] / IN_LBF_NM
+    for source in (motor, nut):
+        assert source["stand_units"]["coulomb_torque_in_lbf"] == pytest.approx(
+            coulomb_in_lbf, rel=0.03
+        )
+    assert nut["stand_units"]["viscous_in_lbf_s_per_rad"] == pytest.approx(viscous_in_lbf, rel=0.05)
+    driven = [point for point in results["steady_points"] if point["step"].startswith("drive ")]
+    motor_loss_in_lbf = np.array([p["speed_rad_s"] for p in driven]) * motor_viscous_in_lbf
+    assert motor["rms_difference_in_lbf"] == pytest.approx(
+        float(np.sqrt(np.mean(motor_loss_in_lbf**2))), rel=0.03
+    )
+    assert nut["rms_difference_in_lbf"] < 0.5
 
 
 # --- duty cycle -----------------------------------------------------------------------------
