@@ -8,6 +8,7 @@ function; this module assembles them and maps outcomes to exit statuses:
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from collections.abc import Sequence
 from typing import NoReturn
@@ -42,8 +43,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Libraries whose log lines the program reports in its own words (an SDO transfer the
+#: safe-state procedure gave up on is its `safe` event's "not confirmed"), not on stderr.
+QUIET_LIBRARIES = ("canopen",)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse the command line, run the command, return its exit status."""
+    for library in QUIET_LIBRARIES:
+        logger = logging.getLogger(library)
+        if not logger.handlers:
+            logger.addHandler(logging.NullHandler())
     parser = build_parser()
     arguments = list(sys.argv[1:] if argv is None else argv)
     try:

@@ -12,6 +12,7 @@ import json
 import os
 import pwd
 import signal
+import subprocess
 import sys
 from dataclasses import replace
 from datetime import datetime, tzinfo
@@ -463,3 +464,32 @@ def test_a_live_view_that_cannot_start_leaves_the_run_to_go_on_and_says_so_in_th
         m.startswith("the live view could not start (RuntimeError: the Rerun") for m in messages
     )
     assert any(event.kind == "live-view" for event in result.events)
+
+
+def test_a_drive_gone_silent_is_reported_in_the_program_s_words_only(tmp_path: Path) -> None:
+    """The CANopen library's own log line for the SDO it gave up on does not reach stderr.
+
+    In a process of its own: the test runner's log capture would hide the line.
+    """
+    arguments = [
+        "run",
+        "load_tracking",
+        "--yes",
+        "--out",
+        str(tmp_path),
+        "--fault",
+        "can-silence@1",
+    ]
+    for override in SHORT:
+        arguments += ["--set", override]
+    finished = subprocess.run(
+        [sys.executable, "-m", "rig", *arguments],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=Path(__file__).resolve().parents[2],
+    )
+    assert finished.returncode == 1, finished.stderr
+    assert "not confirmed: drive disabled" in finished.stdout
+    assert "Transfer aborted" not in finished.stdout + finished.stderr
