@@ -367,7 +367,7 @@ class Runner:
             stall.torque_fraction,
             stall.duration_s,
             stall.action,
-            "x its limit",
+            "% of its limit",
             "the motor has stalled at its torque limit"
             " (jammed screw, binding nut, or more load than it can hold?)",
         )
@@ -1370,7 +1370,7 @@ class Runner:
                 trip = self._motor_speed_error.update(motor.target - actual, t_s, 1 / (2 * math.pi))
             if trip is None:
                 fraction = abs(self._drive.motor_torque_nm) / self._torque_limit_nm
-                trip = self._stall.update(fraction, t_s)
+                trip = self._stall.update(fraction, t_s, scale=100.0)
                 if trip is not None and self._motor_may_yield:
                     measured = trip.message.split(": ", 1)[0]
                     trip = replace(

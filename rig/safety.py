@@ -156,8 +156,9 @@ class LimitBank:
             "limit",
             detector.channel,
             detector.action,
-            f"{detector.name}: {detector.channel} reached {value:.6g}{_units(detector.units)}"
-            f" beyond its limit {bound:g}{_units(detector.units)}",
+            f"{detector.name}: {detector.channel} reached {value:.6g}{_units(detector.units)},"
+            f" {'above its high' if above else 'below its low'} limit"
+            f" {bound:g}{_units(detector.units)}",
         )
 
 
@@ -296,6 +297,6 @@ class ErrorWatch:
             "error",
             self.name,
             self.action,
-            f"{self.name} {abs(error) * scale:.4g} {self.units} beyond"
+            f"{self.name} at {abs(error) * scale:.4g} {self.units}, over"
             f" {self.limit * scale:.4g} {self.units} for {self.duration_s:g} s: {self.meaning}",
         )

@@ -1236,7 +1236,7 @@ def test_transient_campaign_impedance_bearing_and_pass(tmp_path: Path) -> None:
 
 def test_transient_campaign_tripped_by_a_jammed_screw(tmp_path: Path) -> None:
     # A seized screw passes none of the load's torque to the holding motor: a limit trips.
-    jam = "screw jam: torque_transmission reached 0.297 beyond its limit 0.3"
+    jam = "screw jam: torque_transmission reached 0.297, below its low limit 0.3"
     params, plan = transient_plan()
     jammed = "L3 (50 kip) transient"
     spans = until(lay_out(plan, {jammed: "tripped"}), jammed)
