@@ -10,6 +10,7 @@ path and what was expected.
 
 from __future__ import annotations
 
+import difflib
 import logging
 import math
 import tomllib
@@ -1144,13 +1145,25 @@ def _key_path(loc: tuple[int | str, ...], data: Any) -> str:
 
 
 def _format_validation_error(source: str, exc: ValidationError, data: dict[str, Any]) -> str:
-    """One line for the first problem pydantic found (and a count of the others)."""
-    errors = exc.errors()
+    """One line for the first problem pydantic found (and a count of the others).
+
+    An unknown key comes first: it is most often a misspelt one, which is then
+    also reported missing; the missing key it resembles is named with it.
+    """
+    errors = sorted(exc.errors(), key=lambda error: error["type"] != "extra_forbidden")
     first = errors[0]
     location = _key_path(first["loc"], data)
     kind = first["type"]
     if kind == "extra_forbidden":
         message = "unknown key"
+        missing_beside = [
+            str(error["loc"][-1])
+            for error in errors
+            if error["type"] == "missing" and error["loc"][:-1] == first["loc"][:-1]
+        ]
+        close = difflib.get_close_matches(str(first["loc"][-1]), missing_beside, n=1)
+        if close:
+            message += f" (a misspelt {close[0]!r}? that key is missing)"
     elif kind == "missing":
         message = "missing key"
     elif kind == "union_tag_invalid":
@@ -1304,6 +1317,17 @@ def _check_limits_usable(config: StandConfig, add: Callable[[str, str], None]) -
         device = None if channel is None else config.devices.get(channel.device)
         if channel is None or not isinstance(device, Das16Device):
             continue
+        relief = config.hydraulics.pump.relief_pressure_pa
+        if channel.measures == "supply_pressure" and limit.high is not None:
+            relief_in_units = relief * conversion_factor("Pa", channel.units)
+            if limit.high <= relief_in_units and limit.action != "indicate":
+                add(
+                    f"safety.limits.{name}.high",
+                    f"{limit.high:g} {channel.units} is not above the pump's relief pressure"
+                    f" ({relief_in_units:g} {channel.units}): the supply stands at relief"
+                    " whenever the pump is loaded, so every run would trip; expected a limit"
+                    " above it",
+                )
         volts = [bound / channel.ssh_gain for bound in device.input_range_v]
         offset_v, per_unit = channel.calibration.offset_v, channel.volts_per_unit
         lowest, highest = sorted((volt - offset_v) / per_unit for volt in volts)
@@ -1408,7 +1432,8 @@ def _check_devices(config: StandConfig, add: Callable[[str, str], None], with_fi
         if isinstance(device, Cia402Device):
             eds = (config.base_dir / device.eds).resolve()
             if with_files and not eds.is_file():
-                add(f"devices.{name}.eds", f"no EDS file at {eds}")
+                where = "" if Path(device.eds).is_absolute() else ", from the config's folder"
+                add(f"devices.{name}.eds", f"no EDS file at {eds} ({device.eds!r}{where})")
             if device.controller_node_id == device.node_id:
                 add(
                     f"devices.{name}.controller_node_id",

@@ -58,6 +58,21 @@ CASES: list[tuple[str, Mutation, str]] = [
     ("unknown-nested-key", _set("cylinders.large.colour", "red"), "cylinders.large.colour"),
     ("missing-key", _delete("cylinders.large.bore"), "cylinders.large.bore: missing key"),
     ("missing-section", _delete("motor"), "motor: missing key"),
+    (
+        "misspelt-section",
+        _rename("frame", "frmae"),
+        "frmae: unknown key (a misspelt 'frame'? that key is missing)",
+    ),
+    (
+        "misspelt-key",
+        _rename("frame.transient_rating", "transient_ratng"),
+        "frame.transient_ratng: unknown key (a misspelt 'transient_rating'?",
+    ),
+    (
+        "relief-at-or-above-the-supply-limit",
+        _set("hydraulics.pump.relief_pressure", "3000 psi"),
+        "safety.limits.supply_pressure.high: 2700 psi is not above the pump's relief pressure",
+    ),
     ("wrong-type-int", _set("acquisition.late_tick_threshold", "many"), "late_tick_threshold"),
     ("wrong-type-bool", _set("stand.allow_destructive", "perhaps"), "stand.allow_destructive"),
     ("force-given-pressure", _set("frame.transient_rating", "5 psi"), "frame.transient_rating"),
