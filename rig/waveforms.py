@@ -545,24 +545,35 @@ class Window:
     def sample(self, t_s: float) -> float:
         return self.source.sample(_clip(t_s, self.duration_s) + self.start_s)
 
-    def extremes(self) -> tuple[float, float]:
-        """The source's own extremes when the window holds all of it; else sampled.
+    def _holds_all(self) -> bool:
+        return self.start_s <= 0 and self.start_s + self.duration_s >= self.source.duration_s
 
-        The samples are a 2 kHz grid plus every point of a profile inside
-        the window, so a recorded spike between grid points is not missed.
+    def _samples(self) -> tuple[np.ndarray, np.ndarray]:
+        """Times and values inside the window: a 2 kHz grid plus every point of a profile.
+
+        Between a profile's points it is a straight line, so these samples hold
+        its extremes and its steepest slope within the window exactly.
         """
-        if self.start_s <= 0 and self.start_s + self.duration_s >= self.source.duration_s:
-            return self.source.extremes()
         t_s = np.linspace(0.0, self.duration_s, max(2, int(self.duration_s * 2000)))
         points = getattr(self.source, "times_s", None)
         if points is not None:
             inside = np.asarray(points, float) - float(points[0]) - self.start_s
             t_s = np.union1d(t_s, inside[(inside >= 0) & (inside <= self.duration_s)])
-        values = self.value(t_s)
+        return t_s, self.value(t_s)
+
+    def extremes(self) -> tuple[float, float]:
+        """The source's own extremes when the window holds all of it; else those inside it."""
+        if self._holds_all():
+            return self.source.extremes()
+        _, values = self._samples()
         return (float(values.min()), float(values.max()))
 
     def max_rate(self) -> float:
-        return self.source.max_rate()
+        """The source's own when the window holds all of it; else the steepest inside it."""
+        if self._holds_all():
+            return self.source.max_rate()
+        t_s, values = self._samples()
+        return float(np.max(np.abs(np.diff(values) / np.diff(t_s))))
 
 
 @dataclass(frozen=True)

@@ -219,6 +219,19 @@ def test_window_plays_a_stretch_of_its_source() -> None:
     assert window.extremes() == pytest.approx((2.0, 5.0))
 
 
+def test_a_window_s_rate_is_the_steepest_inside_it_not_its_source_s() -> None:
+    """At rest, then a 20-per-second ramp: a window on the rest has no rate, one on both has it."""
+    profile = Profile(np.array([0.0, 2.0, 2.5, 4.0]), np.array([1.0, 1.0, 11.0, 11.0]))
+    assert Window(profile, 0.0, 1.5).max_rate() == 0.0
+    assert Window(profile, 1.0, 2.0).max_rate() == pytest.approx(20.0)
+    assert Window(profile, 0.0, 4.0).max_rate() == pytest.approx(20.0)
+    # a sine's slope 2π·cos(2πt), steepest at the window's start; sampled every 0.5 ms
+    sine = Sine(0.0, 1.0, 1.0, 2.0)
+    assert Window(sine, 0.2, 0.1).max_rate() == pytest.approx(
+        2 * math.pi * math.cos(2 * math.pi * 0.2), rel=1e-2
+    )
+
+
 @pytest.mark.parametrize(
     "waveform",
     [
