@@ -516,8 +516,10 @@ def _check_force_flow(
 ) -> float:
     """Peak flow a force command asks for; a warning where the valve cannot pass it."""
     force_n, demand, capacity = force_command_flow(command.waveform, cylinder_name, stand, article)
+    # where the valve passes nothing the load is beyond what relief pressure pushes: that
+    # is refused on its own, and the flow there says nothing more
     with np.errstate(divide="ignore", invalid="ignore"):
-        share = np.where(demand > 0, demand / capacity, 0.0)
+        share = np.where((demand > 0) & (capacity > 0), demand / capacity, 0.0)
     worst = int(np.argmax(share))
     if share[worst] > 1 + RATING_TOLERANCE:
         warn(

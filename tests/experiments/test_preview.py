@@ -237,6 +237,15 @@ def test_a_startup_profile_that_cannot_be_read_is_refused_naming_the_parameter(
     assert "startup_profile" in message and "no column 'force_lbf'" in message
 
 
+def test_a_load_beyond_relief_is_refused_without_a_flow_warning_that_says_nothing(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    status, report = preview(capsys, "transverse", "--set", "axial_load=40 kip")
+    assert status == 2
+    assert all("relief" in refusal["message"] for refusal in report["violations"])
+    assert not [w for w in report["warnings"] if "gal/min" in w["message"]]
+
+
 def test_a_step_meant_to_outrun_the_pump_is_warned_about_not_refused(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
