@@ -52,7 +52,7 @@ def level_check(
             max(r.maximum[angle] for r in motion) - min(r.minimum[angle] for r in motion)
         ) * lead_in
         residual_in = abs(motion[-1].last[angle] - motion[0].first[angle]) * lead_in
-        bearing_end_lbf = float(motion[-1].last[bearing])
+        bearing_end_lbf = float(motion[-1].settled[bearing])
         bearing_min_seen_lbf = min(float(r.minimum[bearing]) for r in motion)
         values = {
             "backdrive_in": excursion_in,

@@ -71,6 +71,9 @@ HANDOFF_TICKS = 200
 
 #: How long a call beside the loop has to unwind (a shunt switched off) when the run ends.
 CALL_UNWIND_S = 1.0
+#: Time constant of a step record's `settled` average: long enough to average out a
+#: noisy sensor, short enough to be what the step ended on.
+SETTLED_S = 0.05
 
 T = TypeVar("T")
 #: How a call made beside the loop asks for work done on the loop's thread (and its result).
@@ -188,6 +191,9 @@ class StepRecord:
     maximum: np.ndarray = field(default_factory=lambda: np.empty(0))
     first: np.ndarray = field(default_factory=lambda: np.empty(0))
     last: np.ndarray = field(default_factory=lambda: np.empty(0))
+    #: Each signal averaged over about the step's last `SETTLED_S`: what the step left,
+    #: which one noisy tick (`last`) does not say.
+    settled: np.ndarray = field(default_factory=lambda: np.empty(0))
     check: CheckResult | None = None
 
 
@@ -212,11 +218,14 @@ class RunContext:
         return [record for record in self.steps if record.level == level]
 
     def extreme(self, step_name: str, signal: str, which: str = "max") -> float:
-        """max, min, first or last value of a signal within a step."""
+        """max, min, first, last or settled value of a signal within a step."""
         record = self.record(step_name)
-        array = {"max": record.maximum, "min": record.minimum, "first": record.first}.get(
-            which, record.last
-        )
+        array = {
+            "max": record.maximum,
+            "min": record.minimum,
+            "first": record.first,
+            "settled": record.settled,
+        }.get(which, record.last)
         return float(array[self._column[signal]])
 
     def column(self, signal: str) -> int:
@@ -321,6 +330,7 @@ class Runner:
         self.context = RunContext(self.signals, self.steps, self.events)
         self._column = {name: index for index, name in enumerate(self.signals)}
         self._dt_s = 1.0 / options.control_rate_hz
+        self._settling = 1.0 - math.exp(-self._dt_s / SETTLED_S)
         self._can_every = max(1, round(options.control_rate_hz / options.can_cycle_rate_hz))
         #: Stand time between changes of the watchdog relay's line: four per drop-out time.
         self._pulse_period_s = (
@@ -498,6 +508,7 @@ class Runner:
         achieved = self.io.configure_acquisition(requested, self._scans_per_tick)
         self._scan_rate_hz = achieved
         self._dt_s = self._scans_per_tick / achieved
+        self._settling = 1.0 - math.exp(-self._dt_s / SETTLED_S)
         self._configured = True
         if not math.isclose(achieved, requested, rel_tol=1e-6):
             self._event(
@@ -1106,9 +1117,11 @@ class Runner:
         if record.minimum.size == 0:
             record.minimum, record.maximum = low.copy(), high.copy()
             record.first = self._last_values.copy()
+            record.settled = self._last_values.copy()
         else:
             np.minimum(record.minimum, low, out=record.minimum)
             np.maximum(record.maximum, high, out=record.maximum)
+            record.settled += self._settling * (self._last_values - record.settled)
         record.last = self._last_values.copy()
         state = self._cycle_state
         if state is not None and self.machine.state is not RunState.HOLDING:

@@ -302,6 +302,38 @@ def test_failed_check_stops_the_campaign() -> None:
     assert [record.name for record in outcome.steps] == ["up", "hold", "level 1"]
 
 
+def test_a_step_record_s_settled_values_average_out_a_noisy_sensor_its_last_does_not() -> None:
+    """The bearing cell reads 60 lbf, ±100 lbf tick by tick: what the hold left is 60 lbf."""
+    fake = FakeStand(STAND)
+    ticks = [0]
+    sample = fake._sample
+
+    def noisy(*args: object) -> np.ndarray:
+        values = sample()
+        values[fake._index["thrust_bearing"]] += 100.0 if ticks[0] % 2 else -100.0
+        return values
+
+    read_block = fake.read_block
+
+    def counted() -> AnalogBlock:
+        ticks[0] += 1
+        return read_block()
+
+    fake._sample = noisy  # type: ignore[method-assign]
+    fake.read_block = counted  # type: ignore[method-assign]
+    seen: dict[str, float] = {}
+
+    def look(context: Any) -> CheckResult:
+        seen["settled"] = context.extreme("rest", "thrust_bearing", "settled")
+        seen["last"] = context.extreme("rest", "thrust_bearing", "last")
+        return CheckResult(True, "looked")
+
+    plan = Plan("test", (hold("rest", "large", "force", 0.0, 1.0), check("look", look)))
+    assert Runner(fake, STAND, plan, options()).execute().status == "completed"
+    assert seen["settled"] == pytest.approx(60.0, abs=3.0)
+    assert abs(seen["last"] - 60.0) == pytest.approx(100.0, abs=3.0)
+
+
 def test_gate_declined_without_yes() -> None:
     fake = FakeStand(STAND)
     fake.operator.answers = [False]
