@@ -69,6 +69,34 @@ class LogData:
     ) -> None:
         self.log.close()
 
+    def held_spans(self) -> list[tuple[float, float]]:
+        """(start, end) of each hold: its `hold` event to the `resume` after it, or the log's end.
+
+        While held the plan's waveforms stood still, so a cycle clock counted
+        from a step's start runs ahead of them by every hold before it.
+        """
+        spans: list[tuple[float, float]] = []
+        held_from: float | None = None
+        for event in self.events:
+            if event["kind"] == "hold" and held_from is None:
+                held_from = float(event["t_s"])
+            elif event["kind"] == "resume" and held_from is not None:
+                spans.append((held_from, float(event["t_s"])))
+                held_from = None
+        if held_from is not None:
+            spans.append((held_from, math.inf))
+        return spans
+
+    def unheld(self, t_s: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The samples outside every hold, timed on the plan's clock: each hold taken out."""
+        kept = np.ones(t_s.shape, dtype=bool)
+        plan_t_s = np.asarray(t_s, dtype=np.float64).copy()
+        for start, end in self.held_spans():
+            kept &= (t_s < start) | (t_s >= end)
+            if math.isfinite(end):
+                plan_t_s[t_s >= end] -= end - start
+        return plan_t_s[kept], np.asarray(values)[kept]
+
     def has(self, name: str) -> bool:
         """True when the log holds a series of that name (bare or with its group)."""
         return name in self.log.series or any(

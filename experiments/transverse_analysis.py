@@ -43,10 +43,11 @@ def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[st
         period_s = 2 * (travel_s + max(params["dwell"], 1e-3))
         # The plan centres the strokes on the start: half a travel out before the first cycle.
         first_cycle_s = t0 + travel_s / 2
-        t_arm, arm_1 = data.series("torque_arm_1", t0, t1)
-        _, arm_2 = data.series("torque_arm_2", t0, t1)
+        # on the plan's clock, holds taken out: the strokes stood still while held
+        t_arm, arm_1 = data.unheld(*data.series("torque_arm_1", t0, t1))
+        _, arm_2 = data.unheld(*data.series("torque_arm_2", t0, t1))
         _, side = data.measured_series("side_load", t0, t1)  # a railed sample is no load
-        t_deflection, deflection = data.series("transverse_deflection", t0, t1)
+        t_deflection, deflection = data.unheld(*data.series("transverse_deflection", t0, t1))
         _, axial = data.measured_series("thrust_rod", t0, t1)
         completed = data.completed(stroking)
     torque = (arm_1 + arm_2) * radius_in

@@ -491,17 +491,45 @@ class TransverseRun:
         return total / (out_s + back_s + rest_s)
 
 
-def transverse_run(tmp_path: Path, worn: bool) -> TransverseRun:
+def transverse_run(
+    tmp_path: Path, worn: bool, hold: tuple[float, float] | None = None
+) -> TransverseRun:
     """Twenty round trips over 2 in against 30 kip with 1000 lbf of side load.
 
     The nut torque follows the plan's motion (out, back or at rest); a worn
     nut's torque and deflection grow linearly with time from the first cycle.
+    `hold` (seconds into the stroking step, seconds held) stops the strokes
+    there, as an operator's hold does, and the plan goes on after it.
     """
     experiment = transverse.EXPERIMENT
     params = parameters(experiment, TRANSVERSE_OVERRIDES)
     stand_config = stand()
     plan = experiment.plan(params, stand_config)
     spans = lay_out(plan)
+    held_at_s, held_s = hold if hold is not None else (math.inf, 0.0)
+    events: list[Event] = []
+    if hold is not None:
+        stroking_index = span_of(spans, "stroking").index
+        spans = [
+            span
+            if span.index < stroking_index
+            else replace(
+                span,
+                t_start_s=span.t_start_s + (held_s if span.index > stroking_index else 0.0),
+                t_end_s=span.t_end_s + held_s,
+            )
+            for span in spans
+        ]
+        hold_start_s = span_of(spans, "stroking").t_start_s + held_at_s
+        events = [
+            Event(hold_start_s, "warning", "hold", "operator", "held by Ctrl-C: commands frozen"),
+            Event(hold_start_s + held_s, "info", "resume", "operator", "resumed"),
+        ]
+
+    def plan_time(tau: np.ndarray) -> np.ndarray:
+        """Time on the plan's clock: it stands still while held."""
+        return np.where(tau < held_at_s, tau, np.maximum(tau - held_s, held_at_s))
+
     stroking = span_of(spans, "stroking")
     motor = plan.steps[stroking.index].motor
     assert motor is not None
@@ -512,9 +540,12 @@ def transverse_run(tmp_path: Path, worn: bool) -> TransverseRun:
     torque_rate = WEAR_TORQUE_PER_CYCLE / period_s if worn else 0.0
     deflection_rate = WEAR_DEFLECTION_IN_PER_CYCLE / period_s if worn else 0.0
 
-    def nut_torque(tau: np.ndarray) -> np.ndarray:
+    def nut_torque(wall_tau: np.ndarray) -> np.ndarray:
         step_s = 1e-4
+        tau = plan_time(wall_tau)
         motion = motor.waveform.value(tau + step_s) - motor.waveform.value(tau - step_s)
+        held = (wall_tau >= held_at_s) & (wall_tau < held_at_s + held_s)
+        motion = np.where(held, 0.0, motion)
         torque = np.select(
             [motion > 1e-9, motion < -1e-9],
             [NUT_TORQUE_OUT_IN_LBF, NUT_TORQUE_BACK_IN_LBF],
@@ -534,7 +565,8 @@ def transverse_run(tmp_path: Path, worn: bool) -> TransverseRun:
         return np.where((t_s >= side_load_on) & (t_s < side_load_off), side_lbf, 0.0)
 
     def deflection(t_s: np.ndarray) -> np.ndarray:
-        worn_for_s = np.clip(t_s - stroking.t_start_s, 0.0, stroking.duration_s) - first_cycle_s
+        in_step_s = np.clip(t_s - stroking.t_start_s, 0.0, stroking.duration_s)
+        worn_for_s = plan_time(in_step_s) - first_cycle_s
         return side_load(t_s) / SCREW_LATERAL_LBF_PER_IN + deflection_rate * worn_for_s
 
     axial_lbf = hydraulic_command(plan, spans, LBF_PER_N)
@@ -555,13 +587,14 @@ def transverse_run(tmp_path: Path, worn: bool) -> TransverseRun:
         plan,
         spans,
         signals,
+        events=events,
         noise={"torque_arm_1": 0.6, "torque_arm_2": 0.6, "transverse_deflection": 1.2e-4},
     )
     return TransverseRun(
         log,
         params,
         period_s,
-        stroking.duration_s,
+        stroking.duration_s - held_s,
         first_cycle_s,
         torque_rate,
         deflection_rate,
@@ -571,6 +604,23 @@ def transverse_run(tmp_path: Path, worn: bool) -> TransverseRun:
 @pytest.mark.parametrize("worn", [False, True], ids=["healthy", "worn"])
 def test_transverse_side_load_deflection_torque_and_wear(tmp_path: Path, worn: bool) -> None:
     run = transverse_run(tmp_path, worn)
+    check_transverse_results(run, worn)
+
+
+def test_an_operator_s_hold_mid_stroke_leaves_the_cycles_and_the_wear_trend_as_they_were(
+    tmp_path: Path,
+) -> None:
+    """Held 2.3 s in the fifth cycle: the cycles are counted on the plan's clock, hold taken out.
+
+    A cycle lasts 1.067 s (2 in out and back at 6 in/s, 0.2 s at each end), the
+    first starting 0.167 s into the step: 4.86 s is two fifths into the fifth.
+    """
+    run = transverse_run(tmp_path, worn=False, hold=(4.86, 2.3))
+    check_transverse_results(run, worn=False, whole_step=False)
+
+
+def check_transverse_results(run: TransverseRun, worn: bool, whole_step: bool = True) -> None:
+    """The analysis against the numbers the synthetic run was built from."""
     params = run.params
 
     results = transverse.EXPERIMENT.analyze(run.log, params, stand())
@@ -597,8 +647,10 @@ def test_transverse_side_load_deflection_torque_and_wear(tmp_path: Path, worn: b
     assert results["deflection_per_cycle_in"] == pytest.approx(
         rest_in + deflection_rise * mid_cycle, abs=1e-5
     )
-    # Over the whole step, lead-in and lead-out included.
+    # Over the whole step, lead-in and lead-out included (a held step's mean holds the hold).
     lead_s = run.first_cycle_s
+    if not whole_step:
+        return
     mid_step_s = run.stroking_s / 2 - lead_s
     assert results["transverse_deflection_mean_in"] == pytest.approx(
         rest_in + run.deflection_in_per_s * mid_step_s, abs=1e-5
