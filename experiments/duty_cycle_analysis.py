@@ -73,10 +73,11 @@ def _segment(data: LogData, name: str, series: str) -> tuple[np.ndarray, np.ndar
 
 def _phase_lag(data: LogData, lead_in: float) -> dict[str, Any]:
     t0, t1 = data.span(data.step("sine 1 Hz"))
-    whole = math.floor((t1 - t0 - 1.0) * SINE_FREQUENCY_HZ) / SINE_FREQUENCY_HZ
-    window = (t0 + 1.0, t0 + 1.0 + whole)
-    t_cmd, command = data.read_series("motor_position_command", *window)
-    t_act, actual = data.read_series("screw_angle", *window)
+    plan_s = data.plan_duration(t0, t1)  # a hold would put the sine out of phase with itself
+    whole = math.floor((plan_s - 1.0) * SINE_FREQUENCY_HZ) / SINE_FREQUENCY_HZ
+    window = (1.0, 1.0 + whole)
+    t_cmd, command = data.plan_series("motor_position_command", t0, *window, read_only=True)
+    t_act, actual = data.plan_series("screw_angle", t0, *window, read_only=True)
     command_fit = sine_fit(t_cmd, command, SINE_FREQUENCY_HZ)
     actual_fit = sine_fit(t_act, actual, SINE_FREQUENCY_HZ)
     lag = -math.degrees(wrap_phase(actual_fit.phase_rad - command_fit.phase_rad))

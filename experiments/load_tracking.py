@@ -104,9 +104,10 @@ def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[st
             return {"verdict": _verdict(completed=False, worst=math.nan, limit=math.nan)}
         t0, t1 = data.span(sine)
         period = 1.0 / frequency
-        window = (t0 + period, t0 + period * math.floor((t1 - t0) / period))
-        t, command = data.series("force_command", *window)
-        _, feedback = data.series("force_feedback", *window)
+        # on the plan's clock: a hold would put the sine out of phase with itself
+        window = (period, period * math.floor(data.plan_duration(t0, t1) / period))
+        t, command = data.plan_series("force_command", t0, *window)
+        _, feedback = data.plan_series("force_feedback", t0, *window)
         completed = data.completed(sine)
     if t.size < 2:  # the run ended within the sine's first period
         return {"verdict": _verdict(completed=False, worst=math.nan, limit=math.nan)}

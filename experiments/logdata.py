@@ -97,6 +97,37 @@ class LogData:
                 plan_t_s[t_s >= end] -= end - start
         return plan_t_s[kept], np.asarray(values)[kept]
 
+    def plan_duration(self, t0_s: float, t1_s: float) -> float:
+        """Seconds of the plan's clock between two run times: the holds between them take none."""
+        return max(0.0, (t1_s - t0_s) - self._held_within(t0_s, t1_s))
+
+    def plan_end(self, t0_s: float, plan_s: float) -> float:
+        """The run time at which `plan_s` of the plan's clock have passed since `t0_s`."""
+        end_s = t0_s + plan_s
+        for start, stop in self.held_spans():
+            if stop <= t0_s:
+                continue
+            if start >= end_s:
+                break
+            end_s += stop - max(start, t0_s)
+        return end_s
+
+    def plan_series(
+        self, name: str, t0_s: float, from_s: float, to_s: float, read_only: bool = False
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """A series from `from_s` to `to_s` of the plan's clock after `t0_s`, holds taken out.
+
+        `read_only` leaves out the samples the run did not read (as `read_series`).
+        """
+        reader = self.read_series if read_only else self.series
+        start_s, end_s = self.plan_end(t0_s, from_s), self.plan_end(t0_s, to_s)
+        return self.unheld(*reader(name, start_s, end_s))
+
+    def _held_within(self, t0_s: float, t1_s: float) -> float:
+        return sum(
+            max(0.0, min(stop, t1_s) - max(start, t0_s)) for start, stop in self.held_spans()
+        )
+
     def has(self, name: str) -> bool:
         """True when the log holds a series of that name (bare or with its group)."""
         return name in self.log.series or any(

@@ -66,12 +66,13 @@ def _frequency_result(
 ) -> dict[str, Any]:
     t0, t1 = data.span(step)
     period = 1.0 / frequency_hz
-    # The step ends with a rest after its sine: fit only the sine's own cycles.
-    cycles = min(math.floor((t1 - t0) / period), sine_cycles) - 2
-    window = (t0 + period, t0 + period * (1 + max(cycles, 1)))
-    t_cmd, command = data.series("displacement_command", *window)
-    t_fb, feedback = data.series("displacement_feedback", *window)
-    t_force, force = data.series("thrust_rod", *window)
+    # The step ends with a rest after its sine: fit only the sine's own cycles, on the
+    # plan's clock (a hold would put the sine out of phase with itself).
+    cycles = min(math.floor(data.plan_duration(t0, t1) / period), sine_cycles) - 2
+    window = (period, period * (1 + max(cycles, 1)))
+    t_cmd, command = data.plan_series("displacement_command", t0, *window)
+    t_fb, feedback = data.plan_series("displacement_feedback", t0, *window)
+    t_force, force = data.plan_series("thrust_rod", t0, *window)
     command_fit = sine_fit(t_cmd, command, frequency_hz)
     feedback_fit = sine_fit(t_fb, feedback, frequency_hz)
     force_fit = sine_fit(t_force, force, frequency_hz)

@@ -214,9 +214,10 @@ def _impedance(
     The fit covers the sine's own cycles, not the rest that follows it in the step.
     """
     t0, t1 = data.span(row)
-    cycles_s = min(math.floor((t1 - t0) * frequency_hz), sine_cycles) / frequency_hz
-    t_force, force = data.series("thrust_rod", t0, t0 + cycles_s)
-    t_position, position = data.series("axial_position", t0, t0 + cycles_s)
+    plan_s = data.plan_duration(t0, t1)  # on the plan's clock: a hold would break the sine
+    cycles_s = min(math.floor(plan_s * frequency_hz), sine_cycles) / frequency_hz
+    t_force, force = data.plan_series("thrust_rod", t0, 0.0, cycles_s)
+    t_position, position = data.plan_series("axial_position", t0, 0.0, cycles_s)
     if force.size < 10 or position.size < 10:
         return {}
     force_fit = sine_fit(t_force, force, frequency_hz)
