@@ -16,7 +16,13 @@ from rig.json_text import to_json
 #: Columns a table may take when stdout is a file or a pipe: room for every cell whole.
 PIPED_WIDTH = 400
 #: Progress, prompts and messages go to stderr, so stdout carries only a command's result.
-console = Console(stderr=True, highlight=False)
+#: Into a file or a pipe (a log kept with `2> run.log`) a message stays on one line.
+console = Console(
+    stderr=True,
+    highlight=False,
+    soft_wrap=not sys.stderr.isatty(),
+    width=None if sys.stderr.isatty() else PIPED_WIDTH,
+)
 #: A command's result without `--json` (tables, verdicts, what was written): stdout, so
 #: it can be redirected to a file or piped to grep as any command's output is. Into a
 #: file or a pipe nothing is wrapped or cut to fit a terminal's 80 columns.

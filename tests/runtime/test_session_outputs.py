@@ -493,3 +493,19 @@ def test_a_drive_gone_silent_is_reported_in_the_program_s_words_only(tmp_path: P
     assert finished.returncode == 1, finished.stderr
     assert "not confirmed: drive disabled" in finished.stdout
     assert "Transfer aborted" not in finished.stdout + finished.stderr
+
+
+def test_a_warning_piped_to_a_file_stays_on_one_line(tmp_path: Path) -> None:
+    """A log kept with `2> run.log` is read with grep: no message is cut at 80 columns."""
+    arguments = ["run", "transient", "--yes", "--out", str(tmp_path), "--set", "levels=10 kip"]
+    finished = subprocess.run(
+        [sys.executable, "-m", "rig", *arguments, "--set", "include_shock=no"],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=Path(__file__).resolve().parents[2],
+    )
+    warned = [line for line in finished.stderr.splitlines() if "following it needs" in line]
+    assert warned, finished.stderr
+    assert all(line.endswith("expect the force to fall short of its command") for line in warned)
