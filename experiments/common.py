@@ -91,8 +91,10 @@ def kip(force_n: float) -> float:
 STANDARD_PANELS: Panels = (
     ("Force: command vs feedback", ("control/force_command", "control/force_feedback")),
     ("Forces", ("channels/thrust_rod", "channels/thrust_bearing", "channels/side_load")),
-    ("Nut position", ("channels/axial_position", "channels/screw_angle")),
-    ("Torque", ("channels/shaft_torque", "channels/motor_torque", "channels/torque_arm_1")),
+    ("Nut position", ("channels/axial_position",)),
+    ("Screw angle", ("channels/screw_angle",)),
+    ("Torque", ("channels/shaft_torque", "channels/motor_torque")),
+    ("Torque-arm forces", ("channels/torque_arm_1", "channels/torque_arm_2")),
     ("Pressures", ("channels/pressure_supply", "channels/pressure_cap", "channels/pressure_rod")),
     ("Valve", ("control/valve_command", "channels/valve_current")),
 )
