@@ -54,6 +54,9 @@ class ExperimentDefinition:
     analysis: Callable[[Path, ParameterSet, StandConfig], dict[str, Any]]
     checks: Callable[[ParameterSet, StandConfig], list[Violation]] = no_violations
     view: Panels = field(default_factory=tuple)
+    #: The results `rig run` prints under the verdict: (label, key, unit), a nested key
+    #: dotted ("wear_trend.nut_torque.growth").
+    headline: tuple[tuple[str, str, str], ...] = ()
 
     def plan(self, params: ParameterSet, stand: StandConfig) -> Plan:
         """Expand the parameters into the plan."""

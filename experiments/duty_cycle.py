@@ -226,4 +226,10 @@ EXPERIMENT = ExperimentDefinition(
         ("Health: k_m estimate", ("health/km_fraction",)),
         *STANDARD_PANELS[1:],  # forces, positions, torque, pressures, valve: as every run has
     ),
+    headline=(
+        ("tracking rms", "tracking_rms_in", "in"),
+        ("phase lag at 1 Hz", "phase_lag_deg", "deg"),
+        ("motor energy", "motor_energy_j", "J"),
+        ("k_m at the end", "km_fraction_final", "of nominal"),
+    ),
 )

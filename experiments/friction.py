@@ -189,4 +189,12 @@ EXPERIMENT = ExperimentDefinition(
         ("Nut position", ("channels/axial_position", "control/displacement_command")),
         ("Motor current", ("channels/drive_current", "channels/motor_current")),
     ),
+    headline=(
+        ("Coulomb torque", "stand_units.coulomb_torque_in_lbf", "in*lbf"),
+        ("Stribeck torque", "stand_units.stribeck_torque_in_lbf", "in*lbf"),
+        ("viscous", "stand_units.viscous_in_lbf_s_per_rad", "in*lbf*s/rad"),
+        ("apparent efficiency, driving", "apparent_efficiency_driving", ""),
+        ("apparent efficiency, back-driving", "apparent_efficiency_backdriving", ""),
+        ("fit rms residual", "rms_residual_nm", "N*m"),
+    ),
 )

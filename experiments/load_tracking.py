@@ -151,4 +151,11 @@ EXPERIMENT = ExperimentDefinition(
     analysis=analyze,
     checks=validate,
     view=STANDARD_PANELS,
+    headline=(
+        ("peak error", "peak_error_percent", "%"),
+        ("valley error", "valley_error_percent", "%"),
+        ("phase lag", "phase_lag_deg", "deg"),
+        ("amplitude ratio", "amplitude_ratio", ""),
+        ("tracking rms", "tracking_rms_lbf", "lbf"),
+    ),
 )

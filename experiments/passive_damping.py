@@ -163,4 +163,9 @@ EXPERIMENT = ExperimentDefinition(
         ),
         ("Valve", ("control/valve_command", "channels/valve_current")),
     ),
+    headline=(
+        ("amplitude ratio at the test frequency", "test_amplitude_ratio", ""),
+        ("impedance at the test frequency", "test_impedance_lbf_s_per_in", "lbf*s/in"),
+        ("roll-off", "rolloff_frequency_hz", "Hz"),
+    ),
 )

@@ -110,4 +110,10 @@ EXPERIMENT = ExperimentDefinition(
             ("channels/pressure_supply", "channels/pressure_cap", "channels/pressure_rod"),
         ),
     ),
+    headline=(
+        ("stiffness", "stiffness_lbf_per_in", "lbf/in"),
+        ("peak force", "peak_force_lbf", "lbf"),
+        ("hysteresis loss ratio", "hysteresis_loss_ratio", ""),
+        ("against the Almen-Laszlo law", "law_rms_difference_percent", "% rms"),
+    ),
 )

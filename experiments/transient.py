@@ -413,4 +413,10 @@ EXPERIMENT = ExperimentDefinition(
     analysis=analyze,
     checks=validate,
     view=STANDARD_PANELS,
+    headline=(
+        ("levels passed", "levels_passed", ""),
+        ("largest back-drive", "max_backdrive_in", "in"),
+        ("peak rod force", "peak_rod_force_lbf", "lbf"),
+        ("peak bearing force", "peak_bearing_force_lbf", "lbf"),
+    ),
 )

@@ -140,4 +140,13 @@ EXPERIMENT = ExperimentDefinition(
             ("channels/pressure_supply", "channels/pressure_cap", "channels/pressure_rod"),
         ),
     ),
+    headline=(
+        ("cycles analysed", "cycles_completed", ""),
+        ("axial load", "axial_load_lbf", "lbf"),
+        ("side load", "side_load_percent_of_axial", "% of axial"),
+        ("nut torque", "nut_torque_mean_in_lbf", "in*lbf"),
+        ("transverse deflection", "transverse_deflection_mean_in", "in"),
+        ("nut torque growth", "wear_trend.nut_torque.growth", "over the run"),
+        ("deflection growth", "wear_trend.transverse_deflection.growth", "over the run"),
+    ),
 )

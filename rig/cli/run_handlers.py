@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import math
 import threading
+from collections.abc import Mapping
 from dataclasses import asdict
+from typing import Any
 
 from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-from rig import terminal
+from rig import registry, terminal
 from rig.cli.common import console, output, print_json
 from rig.cli.preview_cmd import finding_text, request_from
 from rig.demo import run_demo
@@ -90,8 +93,36 @@ def _print_result(result: RunResult) -> None:
         output.print(f"[red]analysis failed[/]: {result.analysis_error}")
     verdict = result.results.get("verdict")
     if verdict is not None:
-        output.print(f"  verdict: {verdict}")
+        output.print(f"  verdict: {escape(str(verdict))}")
+    for line in headline_lines(result):
+        output.print(f"    {escape(line)}")
+
+
+def headline_lines(result: RunResult) -> list[str]:
+    """The experiment's key results, one `label: value unit` each; those not measured left out."""
+    try:
+        headline = registry.find(result.experiment).headline
+    except Exception:  # an experiment that cannot be found again has no headline to give
+        return []
+    lines = []
+    for label, key, unit in headline:
+        value = _result_at(result.results, key)
+        if value is None or (isinstance(value, float) and not math.isfinite(value)):
+            continue
+        shown = f"{value:.4g}" if isinstance(value, float) else str(value)
+        lines.append(f"{label}: {shown} {unit}".rstrip())
+    return lines
 
 
 def demo(args: argparse.Namespace) -> int:
     return run_demo(args.out, as_json=args.json)
+
+
+def _result_at(results: Mapping[str, Any], key: str) -> Any:
+    """The result a dotted key names (`stand_units.coulomb_torque_in_lbf`), or None."""
+    value: Any = results
+    for part in key.split("."):
+        if not isinstance(value, Mapping) or part not in value:
+            return None
+        value = value[part]
+    return value

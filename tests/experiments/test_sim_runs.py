@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from rig import registry
 from rig.cli import main
 from rig.review.logfile import open_log
 
@@ -75,6 +76,14 @@ def test_default_run_completes_with_its_results_in_the_log(
     assert troubles == [], "a default run logs no trouble beyond the preview's warnings"
     assert stored["verdict"] == report["results"]["verdict"]
     assert unmeasured(report["results"]) == MAY_BE_NULL.get(experiment, [])
+    headline = registry.find(experiment).headline
+    assert headline, "every experiment names the results `rig run` prints"
+    for _, key, _ in headline:
+        value: object = report["results"]
+        for part in key.split("."):
+            assert isinstance(value, dict) and part in value, f"{key} is not in the results"
+            value = value[part]
+        assert value is not None or f".{key}" in MAY_BE_NULL.get(experiment, []), key
     assert stored["run_status"] == "completed"
     if experiment == "transverse":
         assert report["results"]["verdict"] == "no wear shown"

@@ -509,3 +509,17 @@ def test_a_warning_piped_to_a_file_stays_on_one_line(tmp_path: Path) -> None:
     warned = [line for line in finished.stderr.splitlines() if "following it needs" in line]
     assert warned, finished.stderr
     assert all(line.endswith("expect the force to fall short of its command") for line in warned)
+
+
+def test_rig_run_prints_the_experiment_s_key_results_under_its_verdict(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    arguments = ["run", "load_tracking", "--yes", "--out", str(tmp_path)]
+    for override in SHORT:
+        arguments += ["--set", override]
+    assert main(arguments) == 0
+    lines = capsys.readouterr().out.splitlines()
+    verdict = next(i for i, line in enumerate(lines) if line.startswith("  verdict:"))
+    labels = [line.strip().split(":")[0] for line in lines[verdict + 1 :]]
+    assert labels == ["peak error", "valley error", "phase lag", "amplitude ratio", "tracking rms"]
+    assert lines[verdict + 3].strip().endswith(" deg")
