@@ -73,7 +73,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     export = actions.add_parser("export", help="channels and a time window as CSV")
     export.add_argument("log", metavar="LOG", help="a run's .h5 log")
-    export.add_argument("--format", required=True, choices=["csv"], help="file format")
+    export.add_argument("--format", default="csv", choices=["csv"], help="file format (csv)")
     _add_selection(export)
     export.add_argument(
         "-o", "--output", required=True, metavar="OUT.csv", help="the file to write"
@@ -125,6 +125,8 @@ def _list(args: argparse.Namespace) -> int:
     runs = listing["runs"]
     # the article column only when some run names its article
     columns = RUN_COLUMNS + (("article",) if any(run["article_id"] for run in runs) else ())
+    # the faults column only when some run rehearsed one: a real trip is told apart from it
+    columns += ("faults",) if any(run["faults"] for run in runs) else ()
     table = _runs_table(args.directory, listing, columns)
     named_by_id = all(run["run_id"].endswith(f"-{run['experiment']}") for run in runs)
     natural_width = output.measure(table, options=output.options.update_width(10_000)).maximum
@@ -132,6 +134,9 @@ def _list(args: argparse.Namespace) -> int:
         # the run id (what `review show` is given) stays whole; it already says both
         table = _runs_table(args.directory, listing, columns[:1] + columns[3:])
         table.caption = "each run id is its start (UTC) and its experiment"
+    if not runs:
+        output.print(f"no runs in {escape(args.directory)} (no .h5 logs there)")
+        return 0
     output.print(table)
     for run in runs:
         if run["status"] == "unreadable":
@@ -162,6 +167,7 @@ def _runs_table(directory: str, listing: dict[str, Any], columns: tuple[str, ...
             + (", [yellow]analysis failed[/yellow]" if run.get("analysis_error") else ""),
             "trips": "" if run["trips"] is None else str(run["trips"]),
             "article": escape(run["article_id"]),  # the operator's text, not markup
+            "faults": escape(", ".join(run["faults"])),
         }
         table.add_row(*(cells[column] for column in columns))
     return table

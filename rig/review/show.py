@@ -101,6 +101,8 @@ def list_runs(directory: str | Path = "runs") -> dict[str, Any]:
                         "article_id": str(log.attrs.get("article_id", "")),
                         "duration_s": log.duration_s,
                         "trips": sum(1 for event in events if event["severity"] == "trip"),
+                        "faults": injected_faults(events),
+                        "verdict": log.results().get("verdict"),
                         "analysis_error": log.results().get("analysis_error"),
                     }
                 )
@@ -116,9 +118,23 @@ def list_runs(directory: str | Path = "runs") -> dict[str, Any]:
                     "article_id": "",
                     "duration_s": None,
                     "trips": None,
+                    "faults": [],
+                    "verdict": None,
                     "analysis_error": None,
                     "error": str(exc),
                 }
             )
     runs.sort(key=lambda run: str(run["started_utc"]), reverse=True)
     return {"runs": runs}
+
+
+def injected_faults(events: list[dict[str, Any]]) -> list[str]:
+    """The faults a simulated run was given (`--fault`), from its `fault-scheduled` events.
+
+    A rehearsed trip is then told apart from a real one in a list of runs.
+    """
+    return [
+        str(event["message"]).removeprefix("fault ").rsplit(" scheduled for ", 1)[0]
+        for event in events
+        if event["kind"] == "fault-scheduled"
+    ]

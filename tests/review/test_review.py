@@ -862,3 +862,29 @@ def test_a_damaged_log_exits_2_naming_the_damage(
     assert status == 2
     assert "damaged" in message or "format_version" in message, message
     assert sorted(path.name for path in tmp_path.iterdir()) == ["damaged.h5"]
+
+
+def test_a_rehearsed_fault_is_listed_beside_its_run_and_a_folder_without_runs_says_so(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A trip rehearsed with `--fault` must not pass for a real one in a list of runs."""
+    assert main(["review", "list", str(tmp_path)]) == 0
+    assert capsys.readouterr().out.strip() == f"no runs in {tmp_path} (no .h5 logs there)"
+    group = ClockedGroup("control", "control", 100.0, [ChannelSpec("setpoint", "lbf")])
+    with RunRecorder(tmp_path / "rehearsal.h5", synthetic_info("rehearsal"), [group]) as log:
+        log.append("control", np.zeros(100))
+        log.event(0.0, "info", "fault-scheduled", "sim", "fault estop@0.5 scheduled for 0.5 s")
+        log.event(0.5, "trip", "interlock", "estop", "e-stop chain open")
+    assert main(["review", "list", str(tmp_path), "--json"]) == 0
+    (run,) = json.loads(capsys.readouterr().out)["runs"]
+    assert run["faults"] == ["estop@0.5"] and run["trips"] == 1
+    assert main(["review", "list", str(tmp_path)]) == 0
+    listed = capsys.readouterr().out
+    assert "faults" in listed and "estop@0.5" in listed
+
+
+def test_export_writes_csv_without_being_told_the_format(runs_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out.csv"
+    argv = ["review", "export", str(runs_dir / "good.h5"), "--channels", "thrust_rod"]
+    assert main([*argv, "--to", "0.01", "-o", str(out)]) == 0
+    assert out.read_text().splitlines()[0] == "t_s,channels/thrust_rod [lbf]"
