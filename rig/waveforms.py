@@ -549,16 +549,15 @@ class Window:
         return self.start_s <= 0 and self.start_s + self.duration_s >= self.source.duration_s
 
     def _samples(self) -> tuple[np.ndarray, np.ndarray]:
-        """Times and values inside the window: a 2 kHz grid plus every point of a profile.
+        """Times and values inside the window: a 2 kHz grid plus the source's breakpoints.
 
-        Between a profile's points it is a straight line, so these samples hold
-        its extremes and its steepest slope within the window exactly.
+        The breakpoints are a profile's points and a sequence's part boundaries,
+        through any scaling: between them a profile is a straight line, so a
+        recorded spike between grid points is neither missed nor flattened.
         """
         t_s = np.linspace(0.0, self.duration_s, max(2, int(self.duration_s * 2000)))
-        points = getattr(self.source, "times_s", None)
-        if points is not None:
-            inside = np.asarray(points, float) - float(points[0]) - self.start_s
-            t_s = np.union1d(t_s, inside[(inside >= 0) & (inside <= self.duration_s)])
+        inside = breakpoints(self.source) - self.start_s
+        t_s = np.union1d(t_s, inside[(inside >= 0) & (inside <= self.duration_s)])
         return t_s, self.value(t_s)
 
     def extremes(self) -> tuple[float, float]:
@@ -569,11 +568,35 @@ class Window:
         return (float(values.min()), float(values.max()))
 
     def max_rate(self) -> float:
-        """The source's own when the window holds all of it; else the steepest inside it."""
+        """The source's own when the window holds all of it; else the steepest inside it.
+
+        As `max_rate` everywhere, a jump is not a rate (`jumps` reports it): the
+        samples either side of one are not differenced.
+        """
         if self._holds_all():
             return self.source.max_rate()
         t_s, values = self._samples()
-        return float(np.max(np.abs(np.diff(values) / np.diff(t_s))))
+        slopes = np.abs(np.diff(values) / np.diff(t_s))
+        for jump in jumps(self):
+            slopes[(t_s[:-1] <= jump.time_s) & (t_s[1:] >= jump.time_s)] = 0.0
+        return float(np.max(slopes)) if slopes.size else 0.0
+
+
+def breakpoints(waveform: Waveform) -> np.ndarray:
+    """Times from a waveform's start where its slope may change at once (none for a smooth one)."""
+    if isinstance(waveform, Profile):
+        return np.asarray(waveform.times_s, float) - float(waveform.times_s[0])
+    if isinstance(waveform, Scaled):
+        return breakpoints(waveform.source)
+    if isinstance(waveform, Window):
+        return breakpoints(waveform.source) - waveform.start_s
+    if isinstance(waveform, Sequence):
+        found, start_s = [np.zeros(1)], 0.0
+        for part in waveform.parts:
+            found += [start_s + breakpoints(part), np.array([start_s + part.duration_s])]
+            start_s += part.duration_s
+        return np.concatenate(found)
+    return np.empty(0)
 
 
 @dataclass(frozen=True)

@@ -225,6 +225,15 @@ def test_a_window_s_rate_is_the_steepest_inside_it_not_its_source_s() -> None:
     assert Window(profile, 0.0, 1.5).max_rate() == 0.0
     assert Window(profile, 1.0, 2.0).max_rate() == pytest.approx(20.0)
     assert Window(profile, 0.0, 4.0).max_rate() == pytest.approx(20.0)
+    # a one-point spike of a 5 kHz recording, seen through a unit change: 2 per 0.2 ms
+    times = np.arange(0, 1.0, 2e-4)
+    spiked = np.where(np.arange(times.size) == 2501, 1.0, 0.0)
+    assert Window(Scaled(Profile(times, spiked), 2.0), 0.1, 0.8).max_rate() == pytest.approx(
+        2.0 / 2e-4
+    )
+    # a jump is no rate: a window across one keeps the slopes either side of it
+    stepped = Sequence((Ramp(0.0, 1.0, 1.0), Hold(5.0, 1.0)))
+    assert Window(stepped, 0.5, 1.0).max_rate() == pytest.approx(1.0)
     # a sine's slope 2π·cos(2πt), steepest at the window's start; sampled every 0.5 ms
     sine = Sine(0.0, 1.0, 1.0, 2.0)
     assert Window(sine, 0.2, 0.1).max_rate() == pytest.approx(
