@@ -1705,6 +1705,13 @@ class Runner:
             # a stand never armed has carried no load: nothing to unload
             loaded = self._armed and self._hydraulic.cylinder is not None
             if not interlock and loaded and not self._blind:
+                if self._unwinding:
+                    self._stage(
+                        "calls beside the loop let finish",
+                        self._hold_while_calls_unwind,
+                        done,
+                        unconfirmed,
+                    )
                 self._stage("controlled unload", self._unload_under_control, done, unconfirmed)
             # valve to null and pump unloaded: after a controlled unload, or at once on an
             # interlock, a stuck valve or a lost loop, whatever the drive does next
@@ -1818,6 +1825,20 @@ class Runner:
             if self.stand_time_s >= deadline_s - CLOCK_TOLERANCE_S:
                 return
             yield count
+
+    def _hold_while_calls_unwind(self) -> None:
+        """Hold the load where it is while the calls the run's end cut short unwind.
+
+        A shunt check switches its shunt off as it unwinds: a controlled unload
+        must not steer on a bridge still shunted. The loop keeps the load under
+        control meanwhile, for at most `CALL_UNWIND_S`; a call still running
+        then (an operator's unanswered prompt) is left to `_let_calls_unwind`.
+        """
+        self._hydraulic.command, self._hydraulic.frozen = None, True
+        for _ in range(max(1, round(CALL_UNWIND_S / self._dt_s))):
+            if not any(worker.is_alive() for worker, _ in self._unwinding):
+                return
+            self._safing_tick(control=True)
 
     def _unload_under_control(self) -> None:
         """Ramp the load to zero at the bounded unload rate under force control."""

@@ -1035,6 +1035,42 @@ def test_a_run_that_ends_during_a_call_beside_the_loop_lets_the_call_unwind() ->
     assert_safe(fake)
 
 
+def test_a_loaded_stand_is_unloaded_only_once_an_interrupted_shunt_check_has_let_go(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The unload steers on the load cell: never while its bridge is still shunted."""
+    monkeypatch.setattr("rig.runner.CALL_UNWIND_S", 30.0)
+    fake = FakeStand(STAND)
+    load_n = 5000 * LBF
+    plan = Plan(
+        "test",
+        (
+            ramp("up", "large", "force", 0.0, load_n, 50_000 * LBF),
+            set_device("cal", shunt_check=["thrust_rod"]),
+        ),
+    )
+    runner = Runner(fake, STAND, plan, options(paced=True))
+    force_when_shunt_off: list[float] = []
+
+    def shunt_check(channel: str, measure: Callable[[], float]) -> ShuntResult:
+        try:
+            measure()
+            runner.terminate()
+            measure()  # the run ends here: the call unwinds
+        finally:
+            time.sleep(0.2)  # the SHUNT OFF exchange on the serial line
+            force_when_shunt_off.append(fake.force_n)
+        return ShuntResult(channel, 1.0, 1.0, "lbf", True)
+
+    fake.conditioners.shunt_check = shunt_check  # type: ignore[method-assign]
+    outcome = runner.execute()
+    assert outcome.status == "aborted" and "SIGTERM" in outcome.cause
+    assert force_when_shunt_off == [pytest.approx(load_n, rel=0.05)], "unloaded while shunted"
+    (safe,) = [event for event in outcome.events if event.kind == "safe"]
+    assert "calls beside the loop let finish, controlled unload" in safe.message
+    assert_safe(fake)
+
+
 def test_a_run_that_ends_during_a_call_still_blocked_goes_safe_without_waiting_for_it(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
