@@ -87,11 +87,22 @@ class LogData:
             spans.append((held_from, math.inf))
         return spans
 
-    def unheld(self, t_s: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The samples outside every hold, timed on the plan's clock: each hold taken out."""
+    def unheld(
+        self, t_s: np.ndarray, values: np.ndarray, since_s: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The samples outside every hold, on the plan's clock from run time `since_s`.
+
+        Each hold after `since_s` (the part of one after it, if it began
+        before) is taken out, samples and time: a sample's time is its run time
+        less the holding that came between `since_s` and it.
+        """
+        t_s = np.asarray(t_s, dtype=np.float64)
         kept = np.ones(t_s.shape, dtype=bool)
-        plan_t_s = np.asarray(t_s, dtype=np.float64).copy()
-        for start, end in self.held_spans():
+        plan_t_s = t_s.copy()
+        for held_from, end in self.held_spans():
+            if end <= since_s:
+                continue
+            start = max(held_from, since_s)
             kept &= (t_s < start) | (t_s >= end)
             if math.isfinite(end):
                 plan_t_s[t_s >= end] -= end - start
@@ -121,7 +132,7 @@ class LogData:
         """
         reader = self.read_series if read_only else self.series
         start_s, end_s = self.plan_end(t0_s, from_s), self.plan_end(t0_s, to_s)
-        return self.unheld(*reader(name, start_s, end_s))
+        return self.unheld(*reader(name, start_s, end_s), since_s=t0_s)
 
     def _held_within(self, t0_s: float, t1_s: float) -> float:
         return sum(

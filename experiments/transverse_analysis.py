@@ -44,10 +44,12 @@ def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[st
         # The plan centres the strokes on the start: half a travel out before the first cycle.
         first_cycle_s = t0 + travel_s / 2
         # on the plan's clock, holds taken out: the strokes stood still while held
-        t_arm, arm_1 = data.unheld(*data.series("torque_arm_1", t0, t1))
-        _, arm_2 = data.unheld(*data.series("torque_arm_2", t0, t1))
+        t_arm, arm_1 = data.unheld(*data.series("torque_arm_1", t0, t1), since_s=t0)
+        _, arm_2 = data.unheld(*data.series("torque_arm_2", t0, t1), since_s=t0)
         _, side = data.measured_series("side_load", t0, t1)  # a railed sample is no load
-        t_deflection, deflection = data.unheld(*data.series("transverse_deflection", t0, t1))
+        t_deflection, deflection = data.unheld(
+            *data.series("transverse_deflection", t0, t1), since_s=t0
+        )
         _, axial = data.measured_series("thrust_rod", t0, t1)
         completed = data.completed(stroking)
     torque = (arm_1 + arm_2) * radius_in

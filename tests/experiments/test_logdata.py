@@ -63,6 +63,14 @@ def test_the_plan_s_clock_stands_still_through_every_hold(tmp_path: Path) -> Non
         assert data.plan_end(0.5, 1.0) == pytest.approx(2.0)
         assert data.plan_end(0.5, 2.6) == pytest.approx(0.5 + 2.6 + 0.5 + 0.2)
         t_s, clock = data.plan_series("clock", 0.5, 0.0, 1.0)
+        # a hold before the window's start moves nothing in it
+        later_t_s, later = data.plan_series("clock", 2.0, 0.0, 0.5)
+        # one the window starts in counts from its start
+        inside_t_s, inside = data.plan_series("clock", 1.2, 0.0, 0.2)
     # the samples held are left out, and the plan's time runs on without them
     assert clock.tolist() == pytest.approx([*np.arange(50, 100) / 100, *np.arange(150, 200) / 100])
     assert t_s.tolist() == pytest.approx((np.arange(50, 150) / 100).tolist())
+    assert later_t_s.tolist() == pytest.approx(later.tolist())
+    assert later.tolist() == pytest.approx((np.arange(200, 250) / 100).tolist())
+    assert inside.tolist() == pytest.approx((np.arange(150, 170) / 100).tolist())
+    assert inside_t_s.tolist() == pytest.approx((np.arange(120, 140) / 100).tolist())
