@@ -43,9 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-#: Libraries whose log lines the program reports in its own words (an SDO transfer the
-#: safe-state procedure gave up on is its `safe` event's "not confirmed"), not on stderr.
-QUIET_LIBRARIES = ("canopen",)
+#: Library loggers whose lines the program reports in its own words, not on stderr: the
+#: SDO client's abandoned transfer is the `safe` event's "not confirmed".
+QUIET_LIBRARIES = ("canopen.sdo.client",)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

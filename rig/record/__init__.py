@@ -54,7 +54,6 @@ from rig.record.recorder import (
     RecorderError,
     RecorderStats,
     RunRecorder,
-    room_bytes,
 )
 from rig.record.spec import (
     FINAL_STATUSES,
@@ -66,7 +65,7 @@ from rig.record.spec import (
     panels_from_json,
     panels_to_json,
 )
-from rig.record.writer import LogWriter, append_results
+from rig.record.writer import LogWriter, append_results, room_bytes
 
 __all__ = [
     "FINAL_STATUSES",
