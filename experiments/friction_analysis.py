@@ -91,9 +91,13 @@ def inline_torque_nm(data: LogData, t0_s: float, t1_s: float) -> np.ndarray:
     return data.series("shaft_torque", t0_s, t1_s)[1] * IN_LBF_NM
 
 
-def motor_torque_nm(data: LogData, t0_s: float, t1_s: float) -> np.ndarray:
-    """The drive's own torque reading (from its current), the samples it was read."""
-    return data.read_series("motor_torque", t0_s, t1_s)[1]
+def motor_torque_at_screw(gear_ratio: float) -> TorqueReading:
+    """The drive's own torque reading (from its current) taken to the screw through the gear."""
+
+    def reading(data: LogData, t0_s: float, t1_s: float) -> np.ndarray:
+        return data.read_series("motor_torque", t0_s, t1_s)[1] * gear_ratio
+
+    return reading
 
 
 def nut_reaction_torque(radius_m: float) -> TorqueReading:
@@ -255,7 +259,7 @@ def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[st
     with LogData(log_path) as data:
         angular = steady_points(data, ("drive ",))
         linear = steady_points(data, ("backdrive ",))
-        by_motor = steady_points(data, ("drive ",), motor_torque_nm)
+        by_motor = steady_points(data, ("drive ",), motor_torque_at_screw(stand.gear.ratio))
         by_nut = steady_points(data, ("drive ",), nut_reaction_torque(stand.torque_arm.radius_m))
     result = fit(angular, lead_m_per_rad)
     values = {name: entry["value"] for name, entry in result["parameters"].items()}
