@@ -574,6 +574,7 @@ class Runner:
             lateness = self._lateness.summary() if self._lateness is not None else None
             if lateness is not None:
                 self._event("info", "timing", "runner", lateness.text())
+                self._warn_of_an_overrun_rehearsed(lateness)
         except Exception as exc:  # the stand is safe: a figure that fails only goes unreported
             self._event("warning", "timing", "runner", f"tick lateness not summarised: {exc}")
         self._final_handoff()
@@ -588,6 +589,20 @@ class Runner:
             achieved_scan_rate_hz=self._scan_rate_hz,
             tick_lateness=lateness,
             safe_confirmed=self._safe_confirmed,
+        )
+
+    def _warn_of_an_overrun_rehearsed(self, lateness: LatenessSummary) -> None:
+        """A paced simulation falls behind where the card would overrun: say when it did."""
+        buffered_s = self.io.buffered_s
+        if self.io.backend != "sim" or buffered_s is None or lateness.max_ms <= buffered_s * 1e3:
+            return
+        self._event(
+            "warning",
+            "timing",
+            "runner",
+            f"the latest tick came {lateness.max_ms:.1f} ms late, beyond the"
+            f" {buffered_s * 1e3:.1f} ms of scans the DAQ's FIFO holds: on the hardware a tick"
+            " that late overruns the FIFO and ends the run",
         )
 
     def _final_handoff(self) -> None:

@@ -200,6 +200,14 @@ class StandIO(Protocol):
         """Set the scan up; returns the scan rate the pacer's integer divisors achieve."""
         ...
 
+    @property
+    def buffered_s(self) -> float | None:
+        """Seconds of the configured scan the DAQ's FIFO holds between two reads, if known.
+
+        On the card a gap between reads longer than this overruns the FIFO.
+        """
+        ...
+
     def start_acquisition(self) -> None:
         """Start the pacer (from here on the FIFO fills and must be read every tick)."""
         ...

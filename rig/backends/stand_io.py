@@ -376,6 +376,7 @@ class DriverStand:
         self._closers = list(closers)
         self._clock = clock
         self._scans_per_tick = 1
+        self.buffered_s: float | None = None
         self._lines = stand.digital
         self._interlock_ports = sorted(
             {
@@ -392,6 +393,7 @@ class DriverStand:
     def configure_acquisition(self, scan_rate_hz: float, scans_per_tick: int) -> float:
         timing = self.daq.configure_scan(self._inputs, scan_rate_hz, self._gain_code)
         self._scans_per_tick = scans_per_tick
+        self.buffered_s = self.daq.params.fifo_depth / (len(self._inputs) * timing.scan_rate_hz)
         return timing.scan_rate_hz
 
     def start_acquisition(self) -> None:

@@ -195,6 +195,9 @@ class FakeStand:
         self.valve_history: list[float] = []
         self.force_history: list[tuple[float, float]] = []
 
+    #: No FIFO to overrun unless a test gives it one.
+    buffered_s: float | None = None
+
     def configure_acquisition(self, scan_rate_hz: float, scans_per_tick: int) -> float:
         self.scan_rate_hz, self.scans_per_tick = scan_rate_hz, scans_per_tick
         return scan_rate_hz

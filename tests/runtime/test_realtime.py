@@ -2,19 +2,26 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import h5py
 import pytest
 
+from rig.backends import build_stand as sim_stand
 from rig.backends.plant_parameters import plant_parameters
 from rig.backends.sim import world_wiring
 from rig.config import load_stand
 from rig.planning import RunRequest
+from rig.runner import Runner
+from rig.sequence import Plan, hold
 from rig.session import run
+from rig.stand import AnalogBlock
 from rig.tick_lateness import BIN_S, TickLateness
 from sim_backend.plant import Plant
 from sim_backend.world import World
+from tests.runtime.fake_stand import FakeStand
+from tests.runtime.test_runner import options as runner_options
 
 STAND = Path(__file__).resolve().parents[2] / "configs" / "stand.toml"
 
@@ -112,6 +119,47 @@ def test_realtime_run_keeps_wall_clock_pace_and_reports_its_lateness(tmp_path: P
     with h5py.File(result.log, "r") as log:
         kinds = [kind.decode() for kind in log["events"]["kind"][:]]
     assert "timing" in kinds
+
+
+@pytest.mark.parametrize(("buffered_s", "warned"), [(0.005, True), (1.0, False)])
+def test_a_rehearsed_tick_later_than_the_fifo_holds_is_warned_of(
+    buffered_s: float, warned: bool
+) -> None:
+    """The simulation falls behind where the card would overrun: the log says the card would."""
+    fake = FakeStand(load_stand(STAND))
+    fake.buffered_s = buffered_s
+    read_block = fake.read_block
+    reads = [0]
+
+    def one_slow_read() -> AnalogBlock:
+        reads[0] += 1
+        if reads[0] == 100:
+            time.sleep(0.02)
+        return read_block()
+
+    fake.read_block = one_slow_read  # type: ignore[method-assign]
+    plan = Plan("test", (hold("rest", "large", "force", 0.0, 0.3),))
+    runner = Runner(fake, load_stand(STAND), plan, runner_options(paced=True))
+    outcome = runner.execute()
+    assert outcome.status == "completed"
+    assert outcome.tick_lateness is not None and outcome.tick_lateness.max_ms >= 20.0
+    overrun = [e for e in outcome.events if e.kind == "timing" and e.severity == "warning"]
+    assert bool(overrun) is warned
+    if warned:
+        assert "beyond the 5.0 ms of scans the DAQ's FIFO holds" in overrun[0].message
+
+
+def test_the_stand_knows_how_much_scan_its_fifo_holds() -> None:
+    """512 samples of 13 inputs at 5 kHz: 7.9 ms."""
+    stand = load_stand(STAND)
+    io = sim_stand(stand, "sim", seed=0, faults=(), realtime=False)
+    try:
+        assert io.buffered_s is None
+        achieved_hz = io.configure_acquisition(5000.0, 5)
+        assert io.buffered_s == pytest.approx(512 / (13 * achieved_hz))
+        assert io.buffered_s == pytest.approx(7.88e-3, abs=0.01e-3)
+    finally:
+        io.close()
 
 
 def test_as_fast_as_possible_run_has_no_lateness(tmp_path: Path) -> None:
