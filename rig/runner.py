@@ -21,6 +21,7 @@ import contextlib
 import math
 import queue
 import threading
+import time
 import traceback
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -342,6 +343,8 @@ class Runner:
         self._last_pulse_s = -math.inf
         self._watchdog = Watchdog(options.late_tick_threshold)
         self._lateness = TickLateness() if options.paced else None
+        self._last_read_end_s: float | None = None
+        self._longest_read_gap_s = 0.0
         errors = stand.safety.errors
         self._force_error = ErrorWatch(
             "force loop error",
@@ -428,6 +431,7 @@ class Runner:
         #: Blocking calls now running beside the loop (`_beside_the_loop`).
         self._calls_beside = 0
         self._unwinding: list[tuple[threading.Thread, queue.Queue[tuple[bool, Any]]]] = []
+        self._shunt_checks: list[threading.Thread] = []
         #: The safe-state procedure has asked the drive to stop.
         self._drive_stopping = False
         self._ticks = 0
@@ -574,7 +578,7 @@ class Runner:
             lateness = self._lateness.summary() if self._lateness is not None else None
             if lateness is not None:
                 self._event("info", "timing", "runner", lateness.text())
-                self._warn_of_an_overrun_rehearsed(lateness)
+                self._warn_of_an_overrun_rehearsed()
         except Exception as exc:  # the stand is safe: a figure that fails only goes unreported
             self._event("warning", "timing", "runner", f"tick lateness not summarised: {exc}")
         self._final_handoff()
@@ -591,18 +595,23 @@ class Runner:
             safe_confirmed=self._safe_confirmed,
         )
 
-    def _warn_of_an_overrun_rehearsed(self, lateness: LatenessSummary) -> None:
-        """A paced simulation falls behind where the card would overrun: say when it did."""
-        buffered_s = self.io.buffered_s
-        if self.io.backend != "sim" or buffered_s is None or lateness.max_ms <= buffered_s * 1e3:
+    def _warn_of_an_overrun_rehearsed(self) -> None:
+        """A paced simulation falls behind where the card would overrun: say when it would have.
+
+        The card overruns when the FIFO goes unread longer than it holds: the
+        longest wall-clock gap between the end of one read and the start of
+        the next, against `StandIO.buffered_s`.
+        """
+        buffered_s, gap_s = self.io.buffered_s, self._longest_read_gap_s
+        if self.io.backend != "sim" or buffered_s is None or gap_s <= buffered_s:
             return
         self._event(
             "warning",
             "timing",
             "runner",
-            f"the latest tick came {lateness.max_ms:.1f} ms late, beyond the"
-            f" {buffered_s * 1e3:.1f} ms of scans the DAQ's FIFO holds: on the hardware a tick"
-            " that late overruns the FIFO and ends the run",
+            f"the scan once went {gap_s * 1e3:.1f} ms unread, longer than the"
+            f" {buffered_s * 1e3:.1f} ms of scans the DAQ's FIFO holds: on the hardware the FIFO"
+            " would have overrun there and ended the run",
         )
 
     def _final_handoff(self) -> None:
@@ -857,7 +866,7 @@ class Runner:
         failed = []
         for channel in settings.pop("shunt_check", ()):
             self._settle(0.02)
-            result = self._beside_the_loop(partial(self._shunt_check, channel))
+            result = self._beside_the_loop(partial(self._shunt_check, channel), shunting=True)
             verdict = "pass" if result.passed else "FAIL"
             self._event(
                 "info" if result.passed else "error",
@@ -892,7 +901,7 @@ class Runner:
             channel, lambda: float(in_loop(partial(self._measure, channel)))
         )
 
-    def _beside_the_loop(self, action: Callable[[InLoop], T]) -> T:
+    def _beside_the_loop(self, action: Callable[[InLoop], T], shunting: bool = False) -> T:
         """A blocking device or operator call, made while the loop keeps reading the scan.
 
         On a paced stand (the hardware, or `--realtime`) `action` runs on its
@@ -932,6 +941,8 @@ class Runner:
 
         worker = threading.Thread(target=run, name="rig-device-call", daemon=True)
         worker.start()
+        if shunting:  # a shunt switched in: an unload waits for it to be switched off
+            self._shunt_checks.append(worker)
         self._calls_beside += 1
         try:
             while finished.empty():
@@ -1014,7 +1025,16 @@ class Runner:
 
     def _tick(self, control: bool) -> None:
         self._poll_requests()
-        block = self.io.read_block()
+        if self._lateness is None:
+            block = self.io.read_block()
+        else:  # paced: how long the FIFO went unread between two reads
+            started_s = time.perf_counter()
+            if self._last_read_end_s is not None:
+                self._longest_read_gap_s = max(
+                    self._longest_read_gap_s, started_s - self._last_read_end_s
+                )
+            block = self.io.read_block()
+            self._last_read_end_s = time.perf_counter()
         values = block.values
         self._scans = block.first_scan + values.shape[0]
         self._backlog_s = block.backlog_scans / self._scan_rate_hz
@@ -1720,13 +1740,6 @@ class Runner:
             # a stand never armed has carried no load: nothing to unload
             loaded = self._armed and self._hydraulic.cylinder is not None
             if not interlock and loaded and not self._blind:
-                if self._unwinding:
-                    self._stage(
-                        "calls beside the loop let finish",
-                        self._hold_while_calls_unwind,
-                        done,
-                        unconfirmed,
-                    )
                 self._stage("controlled unload", self._unload_under_control, done, unconfirmed)
             # valve to null and pump unloaded: after a controlled unload, or at once on an
             # interlock, a stuck valve or a lost loop, whatever the drive does next
@@ -1841,19 +1854,41 @@ class Runner:
                 return
             yield count
 
-    def _hold_while_calls_unwind(self) -> None:
-        """Hold the load where it is while the calls the run's end cut short unwind.
+    def _hold_for_shunt_checks(self) -> None:
+        """Hold the load, watched as the unload is, while an interrupted shunt check unwinds.
 
-        A shunt check switches its shunt off as it unwinds: a controlled unload
-        must not steer on a bridge still shunted. The loop keeps the load under
-        control meanwhile, for at most `CALL_UNWIND_S`; a call still running
-        then (an operator's unanswered prompt) is left to `_let_calls_unwind`.
+        It switches its shunt off as it unwinds: the unload must not steer on a
+        shunted bridge. At most `CALL_UNWIND_S`, and said in the log.
         """
-        self._hydraulic.command, self._hydraulic.frozen = None, True
-        for _ in range(max(1, round(CALL_UNWIND_S / self._dt_s))):
-            if not any(worker.is_alive() for worker, _ in self._unwinding):
-                return
+        held_ticks = 0
+        for _ in range(round(CALL_UNWIND_S / self._dt_s)):
+            if not any(worker.is_alive() for worker in self._shunt_checks):
+                break
             self._safing_tick(control=True)
+            held_ticks += 1
+        if held_ticks:
+            still_shunted = any(worker.is_alive() for worker in self._shunt_checks)
+            self._note_shunt_wait(held_ticks, still_shunted)
+
+    def _note_shunt_wait(self, held_ticks: int, still_shunted: bool) -> None:
+        """Say how long the unload held the load for an interrupted shunt check."""
+        waited_ms = held_ticks * self._dt_s * 1e3
+        if still_shunted:
+            self._event(
+                "warning",
+                "safing",
+                "runner",
+                f"the unload waited {waited_ms:.0f} ms for an interrupted shunt check to switch"
+                " its shunt off, and goes on without: that bridge's reading may be shunted",
+            )
+        else:
+            self._event(
+                "info",
+                "safing",
+                "runner",
+                f"the unload waited {waited_ms:.0f} ms for an interrupted shunt check to switch"
+                " its shunt off",
+            )
 
     def _unload_under_control(self) -> None:
         """Ramp the load to zero at the bounded unload rate under force control."""
@@ -1873,6 +1908,7 @@ class Runner:
         self._unloading_under_pressure = self.io.read_interlocks().pressure_ok
         try:
             self._unloading = True
+            self._hold_for_shunt_checks()
             for _ in self._within_safe_state_time():
                 hydraulic.setpoint = limiter.toward(0.0)
                 self._safing_tick(control=True)

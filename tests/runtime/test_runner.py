@@ -1066,8 +1066,47 @@ def test_a_loaded_stand_is_unloaded_only_once_an_interrupted_shunt_check_has_let
     outcome = runner.execute()
     assert outcome.status == "aborted" and "SIGTERM" in outcome.cause
     assert force_when_shunt_off == [pytest.approx(load_n, rel=0.05)], "unloaded while shunted"
+    waited = [e.message for e in outcome.events if e.message.startswith("the unload waited")]
+    assert len(waited) == 1 and waited[0].endswith("to switch its shunt off"), waited
+    assert_safe(fake)
+
+
+def test_the_load_held_for_a_shunt_check_is_still_watched_and_an_e_stop_ends_the_hold(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr("rig.runner.CALL_UNWIND_S", 30.0)
+    fake = FakeStand(STAND)
+    plan = Plan(
+        "test",
+        (
+            ramp("up", "large", "force", 0.0, 5000 * LBF, 50_000 * LBF),
+            set_device("cal", shunt_check=["thrust_rod"]),
+        ),
+    )
+    runner = Runner(fake, STAND, plan, options(paced=True))
+    shunt_off = threading.Event()
+    pressed_at_s: list[float] = []
+
+    def shunt_check(channel: str, measure: Callable[[], float]) -> ShuntResult:
+        try:
+            measure()
+            runner.terminate()
+            measure()
+        finally:
+            pressed_at_s.append(fake.clock[0])
+            fake.estop_open_at_s = fake.clock[0]  # pressed while the load is held
+            shunt_off.wait(timeout=5.0)  # the rack takes its time to answer
+        return ShuntResult(channel, 1.0, 1.0, "lbf", True)
+
+    fake.conditioners.shunt_check = shunt_check  # type: ignore[method-assign]
+    try:
+        outcome = runner.execute()
+    finally:
+        shunt_off.set()
     (safe,) = [event for event in outcome.events if event.kind == "safe"]
-    assert "calls beside the loop let finish, controlled unload" in safe.message
+    assert "controlled unload (interlock during the unload: " in safe.message
+    found = [e for e in outcome.events if e.message.startswith("during the unload: ")]
+    assert found and found[0].t_s - pressed_at_s[0] < 0.05, "the hold watched nothing"
     assert_safe(fake)
 
 
