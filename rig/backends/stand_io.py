@@ -393,7 +393,8 @@ class DriverStand:
     def configure_acquisition(self, scan_rate_hz: float, scans_per_tick: int) -> float:
         timing = self.daq.configure_scan(self._inputs, scan_rate_hz, self._gain_code)
         self._scans_per_tick = scans_per_tick
-        self.buffered_s = self.daq.params.fifo_depth / (len(self._inputs) * timing.scan_rate_hz)
+        # the card converts every input from the lowest to the highest scanned
+        self.buffered_s = self.daq.params.fifo_depth / timing.conversion_rate_hz
         return timing.scan_rate_hz
 
     def start_acquisition(self) -> None:

@@ -16,7 +16,6 @@ from rig.planning import RunRequest
 from rig.runner import Runner
 from rig.sequence import Plan, hold
 from rig.session import run
-from rig.stand import AnalogBlock
 from rig.tick_lateness import BIN_S, TickLateness
 from sim_backend.plant import Plant
 from sim_backend.world import World
@@ -121,32 +120,33 @@ def test_realtime_run_keeps_wall_clock_pace_and_reports_its_lateness(tmp_path: P
     assert "timing" in kinds
 
 
-@pytest.mark.parametrize(("buffered_s", "warned"), [(0.005, True), (1.0, False)])
-def test_a_rehearsed_tick_later_than_the_fifo_holds_is_warned_of(
-    buffered_s: float, warned: bool
+@pytest.mark.parametrize(("stall_s", "warned"), [(0.02, True), (0.0, False)])
+def test_a_rehearsed_gap_between_reads_longer_than_the_fifo_holds_is_warned_of(
+    stall_s: float, warned: bool
 ) -> None:
-    """The simulation falls behind where the card would overrun: the log says the card would."""
+    """The simulation falls behind where the card would overrun: the log says the card would.
+
+    The tick's work between two reads stalls once for `stall_s`; the FIFO holds 5 ms.
+    """
     fake = FakeStand(load_stand(STAND))
-    fake.buffered_s = buffered_s
-    read_block = fake.read_block
-    reads = [0]
+    fake.buffered_s = 0.005
+    set_valve_current = fake.set_valve_current
+    ticks = [0]
 
-    def one_slow_read() -> AnalogBlock:
-        reads[0] += 1
-        if reads[0] == 100:
-            time.sleep(0.02)
-        return read_block()
+    def one_stall(current_a: float) -> None:
+        ticks[0] += 1
+        if ticks[0] == 100:
+            time.sleep(stall_s)
+        set_valve_current(current_a)
 
-    fake.read_block = one_slow_read  # type: ignore[method-assign]
+    fake.set_valve_current = one_stall  # type: ignore[method-assign]
     plan = Plan("test", (hold("rest", "large", "force", 0.0, 0.3),))
-    runner = Runner(fake, load_stand(STAND), plan, runner_options(paced=True))
-    outcome = runner.execute()
+    outcome = Runner(fake, load_stand(STAND), plan, runner_options(paced=True)).execute()
     assert outcome.status == "completed"
-    assert outcome.tick_lateness is not None and outcome.tick_lateness.max_ms >= 20.0
     overrun = [e for e in outcome.events if e.kind == "timing" and e.severity == "warning"]
     assert bool(overrun) is warned
     if warned:
-        assert "beyond the 5.0 ms of scans the DAQ's FIFO holds" in overrun[0].message
+        assert "longer than the 5.0 ms of scans the DAQ's FIFO holds" in overrun[0].message
 
 
 def test_the_stand_knows_how_much_scan_its_fifo_holds() -> None:
