@@ -577,9 +577,9 @@ class Window:
             return self.source.max_rate()
         t_s, values = self._samples()
         slopes = np.abs(np.diff(values) / np.diff(t_s))
-        for jump in jumps(self):
-            slopes[(t_s[:-1] <= jump.time_s) & (t_s[1:] >= jump.time_s)] = 0.0
-        return float(np.max(slopes)) if slopes.size else 0.0
+        for jump in jumps(self):  # a jump at a sample: the value there is already `after`
+            slopes[(t_s[:-1] < jump.time_s) & (t_s[1:] >= jump.time_s)] = 0.0
+        return float(np.max(slopes))
 
 
 def breakpoints(waveform: Waveform) -> np.ndarray:
@@ -589,7 +589,12 @@ def breakpoints(waveform: Waveform) -> np.ndarray:
     if isinstance(waveform, Scaled):
         return breakpoints(waveform.source)
     if isinstance(waveform, Window):
-        return breakpoints(waveform.source) - waveform.start_s
+        inside = breakpoints(waveform.source) - waveform.start_s
+        return inside[(inside >= 0) & (inside <= waveform.duration_s)]
+    if isinstance(waveform, Trapezoid):
+        period, rise = waveform.period_s, waveform.rise_s
+        corners = np.array([0.0, rise, period / 2, period / 2 + rise])
+        return (np.arange(waveform.cycles)[:, None] * period + corners).ravel()
     if isinstance(waveform, Sequence):
         found, start_s = [np.zeros(1)], 0.0
         for part in waveform.parts:

@@ -234,6 +234,12 @@ def test_a_window_s_rate_is_the_steepest_inside_it_not_its_source_s() -> None:
     # a jump is no rate: a window across one keeps the slopes either side of it
     stepped = Sequence((Ramp(0.0, 1.0, 1.0), Hold(5.0, 1.0)))
     assert Window(stepped, 0.5, 1.0).max_rate() == pytest.approx(1.0)
+    # ... and one steep part just after a jump, shorter than the grid, is still seen
+    kicked = Sequence((Hold(0.0, 1.0), Ramp(5.0, 10.0, 1e-4), Hold(10.0, 1.0)))
+    assert Window(kicked, 0.5, 1.0).max_rate() == pytest.approx(5e4)
+    # a trapezoid's corners are breakpoints too: its 0.1 ms edges are not flattened
+    fast_edges = Trapezoid(0.0, 1.0, 0.01, 1e-4, 10)
+    assert Window(fast_edges, 0.001, 0.05).max_rate() == pytest.approx(1e4)
     # a sine's slope 2π·cos(2πt), steepest at the window's start; sampled every 0.5 ms
     sine = Sine(0.0, 1.0, 1.0, 2.0)
     assert Window(sine, 0.2, 0.1).max_rate() == pytest.approx(
