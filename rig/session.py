@@ -43,6 +43,7 @@ from rig.record import (
     RunInfo,
     RunRecorder,
     append_results,
+    layout,
     room_bytes,
 )
 from rig.record.writer import PARTIAL_SUFFIX
@@ -374,9 +375,9 @@ def _execute(
         Event(
             0.0,
             "info",
-            "fault-scheduled",
+            layout.FAULT_SCHEDULED_KIND,
             "sim",
-            f"fault {fault.text()} scheduled for {fault.time_s:g} s",
+            layout.fault_scheduled_message(fault.text(), fault.time_s),
         )
         for fault in prepared.faults
     ]

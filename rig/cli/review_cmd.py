@@ -123,6 +123,9 @@ def _list(args: argparse.Namespace) -> int:
         print_json(listing)
         return 0
     runs = listing["runs"]
+    if not runs:
+        output.print(f"no runs in {escape(args.directory)} (no .h5 logs there)")
+        return 0
     # the article column only when some run names its article
     columns = RUN_COLUMNS + (("article",) if any(run["article_id"] for run in runs) else ())
     # the faults column only when some run rehearsed one: a real trip is told apart from it
@@ -134,9 +137,6 @@ def _list(args: argparse.Namespace) -> int:
         # the run id (what `review show` is given) stays whole; it already says both
         table = _runs_table(args.directory, listing, columns[:1] + columns[3:])
         table.caption = "each run id is its start (UTC) and its experiment"
-    if not runs:
-        output.print(f"no runs in {escape(args.directory)} (no .h5 logs there)")
-        return 0
     output.print(table)
     for run in runs:
         if run["status"] == "unreadable":

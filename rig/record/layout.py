@@ -108,6 +108,20 @@ SERIES_GROUPS = ("channels", "control", "health")
 #: The end codes of `/raw` (the DAS16's 12-bit A/D): a sample there was read at a rail.
 RAIL_CODES = (0, 4095)
 
+#: Event kind of a fault a simulated run was given (`--fault`), logged before the run.
+FAULT_SCHEDULED_KIND = "fault-scheduled"
+
+
+def fault_scheduled_message(spec: str, time_s: float) -> str:
+    """The `fault-scheduled` event's text for the fault `spec` (as `--fault` wrote it)."""
+    return f"fault {spec} scheduled for {time_s:g} s"
+
+
+def scheduled_fault(message: str) -> str:
+    """The fault spec a `fault-scheduled` event's text names (its inverse)."""
+    return message.removeprefix("fault ").rsplit(" scheduled for ", 1)[0]
+
+
 #: Samples per summary bin at each pyramid level, finest first.
 SUMMARY_BIN_SAMPLES = (1024, 65536)
 #: Columns of each summary dataset, in order; NaN samples are left out of all five.

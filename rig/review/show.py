@@ -89,7 +89,7 @@ def list_runs(directory: str | Path = "runs") -> dict[str, Any]:
     for path in sorted(directory.glob("*.h5")):
         try:
             with open_log(path) as log, reading(path):
-                events = log.events()
+                events, results = log.events(), log.results()
                 runs.append(
                     {
                         "run_id": log.run_id,
@@ -102,8 +102,8 @@ def list_runs(directory: str | Path = "runs") -> dict[str, Any]:
                         "duration_s": log.duration_s,
                         "trips": sum(1 for event in events if event["severity"] == "trip"),
                         "faults": injected_faults(events),
-                        "verdict": log.results().get("verdict"),
-                        "analysis_error": log.results().get("analysis_error"),
+                        "verdict": results.get("verdict"),
+                        "analysis_error": results.get("analysis_error"),
                     }
                 )
         except RigInputError as exc:
@@ -134,7 +134,7 @@ def injected_faults(events: list[dict[str, Any]]) -> list[str]:
     A rehearsed trip is then told apart from a real one in a list of runs.
     """
     return [
-        str(event["message"]).removeprefix("fault ").rsplit(" scheduled for ", 1)[0]
+        layout.scheduled_fault(str(event["message"]))
         for event in events
-        if event["kind"] == "fault-scheduled"
+        if event["kind"] == layout.FAULT_SCHEDULED_KIND
     ]

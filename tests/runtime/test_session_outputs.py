@@ -39,7 +39,7 @@ from rig.live.view import LiveView
 from rig.planning import RunRequest
 from rig.record import RunRecorder
 from rig.record.writer import LogWriter
-from rig.review import show_log
+from rig.review import list_runs, show_log
 from rig.session import RunResult, new_run_id, run
 
 #: A 2.4 s load-tracking plan.
@@ -67,6 +67,8 @@ def test_the_log_holds_every_event_of_the_run_and_review_lists_them_in_time_orde
     assert "acquisition" in kinds and "fault-scheduled" in kinds and "fault-not-fired" in kinds
     (scheduled,) = [event for event in result.events if event.kind == "fault-scheduled"]
     assert scheduled.t_s == 0.0 and "scheduled for 100 s" in scheduled.message
+    (listed,) = list_runs(tmp_path)["runs"]
+    assert listed["faults"] == ["estop@100"], "review list names the fault the run was given"
     with h5py.File(result.log, "r") as log:
         logged = [row["kind"].decode() for row in log["events"][()]]
         angle = json.loads(log["channels/screw_angle"].attrs["calibration"])
