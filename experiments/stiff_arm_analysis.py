@@ -44,8 +44,9 @@ def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[st
             return {"verdict": INCOMPLETE, "hysteresis_loop_area_in_lbf": []}
         completed = data.completed(cycles_row)
         t0, t1 = data.span(cycles_row)
-        _, force = data.series("thrust_rod", t0, t1)
-        _, position = data.series("axial_position", t0, t1)
+        # the loops counted on the plan's clock: a hold's samples are not part of a cycle
+        _, force = data.unheld(*data.series("thrust_rod", t0, t1), since_s=t0)
+        _, position = data.unheld(*data.series("axial_position", t0, t1), since_s=t0)
         period_samples = data.rate_hz("thrust_rod") / params["frequency"]
         settle_force = data.step_series("thrust_rod", "settle")[1]
         settle_position = data.step_series("axial_position", "settle")[1]
