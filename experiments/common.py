@@ -55,8 +55,9 @@ class ExperimentDefinition:
     checks: Callable[[ParameterSet, StandConfig], list[Violation]] = no_violations
     view: Panels = field(default_factory=tuple)
     #: The results `rig run` prints under the verdict: (label, key, unit), a nested key
-    #: dotted ("wear_trend.nut_torque.growth").
-    headline: tuple[tuple[str, str, str], ...] = ()
+    #: dotted ("wear_trend.nut_torque.growth"), and a factor after the unit where the
+    #: result is shown scaled (a fraction as %: `("growth", "…growth", "%", 100.0)`).
+    headline: tuple[tuple[str, str, str] | tuple[str, str, str, float], ...] = ()
 
     def plan(self, params: ParameterSet, stand: StandConfig) -> Plan:
         """Expand the parameters into the plan."""

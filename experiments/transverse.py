@@ -146,7 +146,12 @@ EXPERIMENT = ExperimentDefinition(
         ("side load", "side_load_percent_of_axial", "% of axial"),
         ("nut torque", "nut_torque_mean_in_lbf", "in*lbf"),
         ("transverse deflection", "transverse_deflection_mean_in", "in"),
-        ("nut torque growth", "wear_trend.nut_torque.growth", "over the run"),
-        ("deflection growth", "wear_trend.transverse_deflection.growth", "over the run"),
+        ("nut torque growth over the run", "wear_trend.nut_torque.growth", "%", 100.0),
+        (
+            "deflection growth over the run",
+            "wear_trend.transverse_deflection.growth",
+            "%",
+            100.0,
+        ),
     ),
 )

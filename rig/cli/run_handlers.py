@@ -7,6 +7,7 @@ import math
 import threading
 from collections.abc import Mapping
 from dataclasses import asdict
+from pathlib import Path
 from typing import Any
 
 from rich.markup import escape
@@ -83,7 +84,7 @@ def _print_result(result: RunResult) -> None:
         if event.severity in ("trip", "error", "warning"):
             output.print(f"  {event.t_s:9.3f} s  {event.severity:7}  {event.kind}: {event.message}")
     output.print(f"  log: {result.log}")
-    output.print(f"  live view: {result.rrd}")
+    output.print(f"  live view: {result.rrd if Path(result.rrd).exists() else 'none'}")
     if not result.safe_confirmed:
         output.print(
             "[bold red]safe state not confirmed[/]: see the `safe` event; check the stand"
@@ -105,17 +106,24 @@ def headline_lines(result: RunResult) -> list[str]:
     except Exception:  # an experiment that cannot be found again has no headline to give
         return []
     lines = []
-    for label, key, unit in headline:
+    for label, key, unit, *scale in headline:
         value = _result_at(result.results, key)
         if value is None or (isinstance(value, float) and not math.isfinite(value)):
             continue
-        shown = f"{value:.4g}" if isinstance(value, float) else str(value)
+        if isinstance(value, float) and scale:
+            value *= scale[0]
+        shown = _number_text(value) if isinstance(value, float) else str(value)
         lines.append(f"{label}: {shown} {unit}".rstrip())
     return lines
 
 
 def demo(args: argparse.Namespace) -> int:
     return run_demo(args.out, as_json=args.json)
+
+
+def _number_text(value: float) -> str:
+    """Four significant figures, a large number whole with thousands marked (28,798 lbf)."""
+    return f"{value:,.0f}" if abs(value) >= 1000 else f"{value:.4g}"
 
 
 def _result_at(results: Mapping[str, Any], key: str) -> Any:

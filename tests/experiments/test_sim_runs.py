@@ -78,7 +78,7 @@ def test_default_run_completes_with_its_results_in_the_log(
     assert unmeasured(report["results"]) == MAY_BE_NULL.get(experiment, [])
     headline = registry.find(experiment).headline
     assert headline, "every experiment names the results `rig run` prints"
-    for _, key, _ in headline:
+    for _, key, *_ in headline:
         value: object = report["results"]
         for part in key.split("."):
             assert isinstance(value, dict) and part in value, f"{key} is not in the results"

@@ -33,6 +33,7 @@ from experiments.common import ExperimentDefinition
 from rig import registry
 from rig.backends import hardware
 from rig.cli import main
+from rig.cli.run_handlers import headline_lines
 from rig.config import load_stand
 from rig.errors import RigInputError
 from rig.live.view import LiveView
@@ -525,3 +526,21 @@ def test_rig_run_prints_the_experiment_s_key_results_under_its_verdict(
     labels = [line.strip().split(":")[0] for line in lines[verdict + 1 :]]
     assert labels == ["peak error", "valley error", "phase lag", "amplitude ratio", "tracking rms"]
     assert lines[verdict + 3].strip().endswith(" deg")
+
+
+def test_key_results_read_as_an_engineer_writes_them() -> None:
+    """Thousands whole and marked, fractions shown as the headline's unit asks, no e-notation."""
+    results = {
+        "axial_load_lbf": 28707.3,
+        "side_load_percent_of_axial": 3.4829,
+        "wear_trend": {"nut_torque": {"growth": 0.0020163}},
+        "cycles_completed": 5,
+    }
+    result = RunResult("run", "transverse", "completed", "run.h5", "run.rrd", 1.0, 1.0, [], results)
+    shown = headline_lines(result)
+    assert shown == [
+        "cycles analysed: 5",
+        "axial load: 28,707 lbf",
+        "side load: 3.483 % of axial",
+        "nut torque growth over the run: 0.2016 %",
+    ]
