@@ -266,6 +266,10 @@ class _StopRunError(Exception):
         self.kind = kind
 
 
+class _PlanEndedError(Exception):
+    """The operator ended the plan at a gate: the steps after it are not run, nothing failed."""
+
+
 @dataclass
 class _Hydraulic:
     """The load axis as the controller holds it."""
@@ -546,6 +550,10 @@ class Runner:
             status, cause, interlock = ending.status, ending.cause, ending.interlock
             if ending.kind != "logged":
                 self._event("warning", ending.kind, "runner", cause)
+        except _PlanEndedError as ended:
+            cause = str(ended)
+            self._event("info", "gate", "operator", cause)
+            self._finish_step("ended the plan")
         except (DeviceSilentError, DeviceFaultError) as exc:
             # a drive lost while disabled leaves the load under control: it is unloaded so
             status, cause = "tripped", str(exc)
@@ -848,7 +856,14 @@ class Runner:
             raise _StopRunError(
                 "aborted", f"{step.name}: destructive steps are not allowed on this stand", False
             )
-        if not self._ask(prompt):
+        decision = self._decide(prompt)
+        if decision == "end":
+            index = self._current_step.index if self._current_step is not None else 0
+            not_run = len(self.plan.steps) - index - (1 if step.kind is StepKind.GATE else 0)
+            raise _PlanEndedError(
+                f"{step.name}: the operator ended the plan here; {not_run} step(s) not run"
+            )
+        if decision != "go":
             raise _StopRunError("aborted", f"{step.name}: the operator declined", False, "abort")
         answered_by = "--yes (nobody was asked)" if self.options.yes else "the operator"
         self._event("info", "gate", "operator", f"{step.name}: confirmed by {answered_by}")
@@ -1636,21 +1651,31 @@ class Runner:
     # --- operator prompts, off the tick -------------------------------------------------------
 
     def _ask(self, prompt: str, force_prompt: bool = False) -> bool:
-        """Ask the operator while the loop keeps ticking (commands held).
+        """Ask the operator yes or no while the loop keeps ticking (commands held).
 
         `--yes` answers gates; a hold always asks (`force_prompt`).
         """
         if self.options.yes and not force_prompt:
             return True
+        return bool(self._ask_operator(lambda: self.io.operator.confirm(prompt), force_prompt))
+
+    def _decide(self, prompt: str) -> str:
+        """A gate's answer: "go", "decline", or "end" (the plan ends here); `--yes` goes on."""
+        if self.options.yes:
+            return "go"
+        return str(self._ask_operator(lambda: self.io.operator.decide(prompt), False) or "decline")
+
+    def _ask_operator(self, question: Callable[[], Any], force_prompt: bool) -> Any:
+        """Put a question to the operator on its own thread; the loop ticks until it is answered."""
         if not force_prompt:
             self._poll_requests()  # a hold already due is held (and asked about) first
         answered = threading.Event()
-        result: list[bool] = []
+        result: list[Any] = []
         failure: list[Exception] = []
 
         def ask() -> None:
             try:
-                result.append(self.io.operator.confirm(prompt))
+                result.append(question())
             except Exception as exc:  # raised on the loop's thread: not an operator's no
                 failure.append(exc)
             answered.set()
@@ -1674,7 +1699,7 @@ class Runner:
             raise failure[0]
         if self.progress is not None and self._current_step is not None:
             self.progress(self.time_s, self._current_step.name)  # a display that stepped aside
-        return bool(result and result[0])
+        return result[0] if result else None
 
     def _end_unanswered(self, interrupts_before: int) -> None:
         """A prompt cut short: by a signal, a Ctrl-C, or a hold limit met while a gate asks.

@@ -155,6 +155,10 @@ class OperatorActions(Protocol):
         """Ask the operator; True to go on."""
         ...
 
+    def decide(self, prompt: str) -> str:
+        """Ask at a gate: "go" on, "decline" (the run aborts), or "end" the plan here."""
+        ...
+
     def fit_cylinder(self, name: str) -> None:
         """Mount the named cylinder (and its coding plug)."""
 

@@ -332,11 +332,21 @@ class TerminalOperator:
     """Asks the person at the stand, on the terminal; EOF or anything but yes is a no."""
 
     def confirm(self, prompt: str) -> bool:
+        return self._answer(prompt, "[y/N]") in ("y", "yes")
+
+    def decide(self, prompt: str) -> str:
+        """A gate: yes goes on, `e` ends the plan here (the steps after it not run), else no."""
+        answer = self._answer(prompt, "[y/N/e = end the plan here]")
+        if answer in ("y", "yes"):
+            return "go"
+        return "end" if answer in ("e", "end") else "decline"
+
+    def _answer(self, prompt: str, choices: str) -> str:
         with terminal.prompting():
-            sys.stderr.write(f"\n{prompt} [y/N] ")
+            sys.stderr.write(f"\n{prompt} {choices} ")
             sys.stderr.flush()
             answer = sys.stdin.readline()
-        return answer.strip().lower() in ("y", "yes")
+        return answer.strip().lower()
 
 
 class DriverStand:

@@ -139,14 +139,20 @@ class FakeConditioners:
 
 class FakeOperator:
     def __init__(self) -> None:
-        self.answers: list[bool] = []
+        self.answers: list[bool | str] = []
         self.asked: list[str] = []
         self.cylinder: str | None = None
         self.side_load_n = 0.0
 
     def confirm(self, prompt: str) -> bool:
         self.asked.append(prompt)
-        return self.answers.pop(0) if self.answers else False
+        return bool(self.answers.pop(0)) if self.answers else False
+
+    def decide(self, prompt: str) -> str:
+        """The next answer: True goes on, False declines, a text ("end") is given as it is."""
+        self.asked.append(prompt)
+        answer = self.answers.pop(0) if self.answers else False
+        return answer if isinstance(answer, str) else ("go" if answer else "decline")
 
     def fit_cylinder(self, name: str) -> None:
         self.cylinder = name

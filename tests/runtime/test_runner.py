@@ -347,10 +347,10 @@ def test_gate_declined_without_yes() -> None:
 def test_a_prompt_that_fails_is_logged_as_its_failure_not_as_the_operator_s_no() -> None:
     fake = FakeStand(STAND)
 
-    def terminal_gone(prompt: str) -> bool:
+    def terminal_gone(prompt: str) -> str:
         raise OSError("the terminal went away")
 
-    fake.operator.confirm = terminal_gone  # type: ignore[method-assign]
+    fake.operator.decide = terminal_gone  # type: ignore[method-assign]
     plan = Plan("test", (gate("really?", "Apply the design shock?", destructive=True),))
     outcome = Runner(fake, STAND, plan, options(yes=False)).execute()
     assert outcome.status == "aborted"
@@ -368,6 +368,30 @@ def test_a_sys_exit_in_experiment_code_ends_the_run_aborted_like_any_error() -> 
 
     outcome = Runner(fake, STAND, Plan("test", (check("level 1", leaves),)), options()).execute()
     assert outcome.status == "aborted" and outcome.cause.startswith("SystemExit")
+    assert_safe(fake)
+
+
+def test_an_operator_who_ends_the_plan_at_a_gate_completes_the_run_without_what_follows() -> None:
+    """The design shock declined without aborting: the steps before it stand, none after runs."""
+    fake = FakeStand(STAND)
+    fake.operator.answers = ["end"]
+    plan = Plan(
+        "test",
+        (
+            hold("rest", "large", "force", 0.0, 0.2),
+            gate("shock gate", "Apply the design shock?", destructive=True),
+            hold("shock", "large", "force", 0.0, 0.2),
+            check("shock check", lambda context: CheckResult(True, "fine")),
+        ),
+    )
+    outcome = Runner(fake, STAND, plan, options(yes=False)).execute()
+    assert outcome.status == "completed"
+    assert outcome.cause == "shock gate: the operator ended the plan here; 2 step(s) not run"
+    assert [(record.name, record.outcome) for record in outcome.steps] == [
+        ("rest", "completed"),
+        ("shock gate", "ended the plan"),
+    ]
+    assert fake.operator.asked == ["Apply the design shock?"]
     assert_safe(fake)
 
 
@@ -1197,7 +1221,11 @@ def an_operator_who_does_not_answer(fake: FakeStand) -> threading.Event:
         release.wait(timeout=30)
         return True
 
+    def decide(prompt: str) -> str:
+        return "go" if confirm(prompt) else "decline"
+
     fake.operator.confirm = confirm  # type: ignore[method-assign]
+    fake.operator.decide = decide  # type: ignore[method-assign]
     return release
 
 

@@ -37,3 +37,24 @@ def test_an_unregistered_display_is_left_alone(monkeypatch: pytest.MonkeyPatch) 
     terminal.on_prompt(lambda: calls.append(1))()
     assert TerminalOperator().confirm("Run it?") is False
     assert calls == []
+
+
+@pytest.mark.parametrize(
+    ("typed", "decision"),
+    [
+        ("y\n", "go"),
+        ("YES\n", "go"),
+        ("e\n", "end"),
+        ("end\n", "end"),
+        ("\n", "decline"),
+        ("", "decline"),
+    ],
+)
+def test_a_gate_asks_whether_to_go_on_decline_or_end_the_plan_here(
+    monkeypatch: pytest.MonkeyPatch, typed: str, decision: str
+) -> None:
+    stderr = io.StringIO()
+    monkeypatch.setattr("sys.stderr", stderr)
+    monkeypatch.setattr("sys.stdin", io.StringIO(typed))
+    assert TerminalOperator().decide("Apply the 100 kip design shock?") == decision
+    assert stderr.getvalue() == "\nApply the 100 kip design shock? [y/N/e = end the plan here] "
