@@ -1059,22 +1059,23 @@ def test_a_run_that_ends_during_a_call_beside_the_loop_lets_the_call_unwind() ->
     assert_safe(fake)
 
 
-def test_a_loaded_stand_is_unloaded_only_once_an_interrupted_shunt_check_has_let_go(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
-    """The unload steers on the load cell: never while its bridge is still shunted."""
-    monkeypatch.setattr("rig.runner.CALL_UNWIND_S", 30.0)
-    fake = FakeStand(STAND)
-    load_n = 5000 * LBF
+#: The load a shunt check after arming is made under, in the two tests below.
+SHUNTED_LOAD_N = 5000 * LBF
+
+
+def shunt_check_cut_short(fake: FakeStand, unwinding: Callable[[], None]) -> Runner:
+    """A paced run loaded to 5 kip, then a shunt check SIGTERM cuts short between its reads.
+
+    `unwinding` is what the shunt check does as it unwinds (its SHUNT OFF exchange).
+    """
     plan = Plan(
         "test",
         (
-            ramp("up", "large", "force", 0.0, load_n, 50_000 * LBF),
+            ramp("up", "large", "force", 0.0, SHUNTED_LOAD_N, 50_000 * LBF),
             set_device("cal", shunt_check=["thrust_rod"]),
         ),
     )
     runner = Runner(fake, STAND, plan, options(paced=True))
-    force_when_shunt_off: list[float] = []
 
     def shunt_check(channel: str, measure: Callable[[], float]) -> ShuntResult:
         try:
@@ -1082,14 +1083,28 @@ def test_a_loaded_stand_is_unloaded_only_once_an_interrupted_shunt_check_has_let
             runner.terminate()
             measure()  # the run ends here: the call unwinds
         finally:
-            time.sleep(0.2)  # the SHUNT OFF exchange on the serial line
-            force_when_shunt_off.append(fake.force_n)
+            unwinding()
         return ShuntResult(channel, 1.0, 1.0, "lbf", True)
 
     fake.conditioners.shunt_check = shunt_check  # type: ignore[method-assign]
-    outcome = runner.execute()
+    return runner
+
+
+def test_a_loaded_stand_is_unloaded_only_once_an_interrupted_shunt_check_has_let_go(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The unload steers on the load cell: never while its bridge is still shunted."""
+    monkeypatch.setattr("rig.runner.CALL_UNWIND_S", 30.0)
+    fake = FakeStand(STAND)
+    force_when_shunt_off: list[float] = []
+
+    def switch_off_slowly() -> None:
+        time.sleep(0.2)  # the SHUNT OFF exchange on the serial line
+        force_when_shunt_off.append(fake.force_n)
+
+    outcome = shunt_check_cut_short(fake, switch_off_slowly).execute()
     assert outcome.status == "aborted" and "SIGTERM" in outcome.cause
-    assert force_when_shunt_off == [pytest.approx(load_n, rel=0.05)], "unloaded while shunted"
+    assert force_when_shunt_off == [pytest.approx(SHUNTED_LOAD_N, rel=0.05)], "unloaded shunted"
     waited = [e.message for e in outcome.events if e.message.startswith("the unload waited")]
     assert len(waited) == 1 and waited[0].endswith("to switch its shunt off"), waited
     assert_safe(fake)
@@ -1100,29 +1115,15 @@ def test_the_load_held_for_a_shunt_check_is_still_watched_and_an_e_stop_ends_the
 ) -> None:
     monkeypatch.setattr("rig.runner.CALL_UNWIND_S", 30.0)
     fake = FakeStand(STAND)
-    plan = Plan(
-        "test",
-        (
-            ramp("up", "large", "force", 0.0, 5000 * LBF, 50_000 * LBF),
-            set_device("cal", shunt_check=["thrust_rod"]),
-        ),
-    )
-    runner = Runner(fake, STAND, plan, options(paced=True))
     shunt_off = threading.Event()
     pressed_at_s: list[float] = []
 
-    def shunt_check(channel: str, measure: Callable[[], float]) -> ShuntResult:
-        try:
-            measure()
-            runner.terminate()
-            measure()
-        finally:
-            pressed_at_s.append(fake.clock[0])
-            fake.estop_open_at_s = fake.clock[0]  # pressed while the load is held
-            shunt_off.wait(timeout=5.0)  # the rack takes its time to answer
-        return ShuntResult(channel, 1.0, 1.0, "lbf", True)
+    def e_stop_while_switching_off() -> None:
+        pressed_at_s.append(fake.clock[0])
+        fake.estop_open_at_s = fake.clock[0]  # pressed while the load is held
+        shunt_off.wait(timeout=5.0)  # the rack takes its time to answer
 
-    fake.conditioners.shunt_check = shunt_check  # type: ignore[method-assign]
+    runner = shunt_check_cut_short(fake, e_stop_while_switching_off)
     try:
         outcome = runner.execute()
     finally:
