@@ -762,6 +762,24 @@ class LoopGains(_Model):
     ] = Field(alias="rate_limit")
 
 
+#: The most of its reckoned valve opening the motion compensation may give: all of it.
+MAX_MOTION_COMPENSATION = 1.0
+
+
+class ForceLoopGains(LoopGains):
+    """A force loop's gains, and its compensation for motion imposed on the piston.
+
+    `motion_compensation` is the share of the valve opening the nut's
+    speed needs, reckoned from the valve's rating, the cylinder's area and
+    the load (rig.control.MotionCompensation), that the loop gives while the
+    motor strokes the nut under load, before the force error asks for it.
+    1 gives all of it; 0 (the default) leaves it out. More than 1 would
+    have the cylinder push the nut along its own motion, so it is refused.
+    """
+
+    motion_compensation: float = 0.0
+
+
 class Feedback(_Model):
     """Which channels close the hydraulic loops and feed the runtime's derived values."""
 
@@ -774,7 +792,7 @@ class Feedback(_Model):
 class CylinderGains(_Model):
     """Gains of the force and displacement loops for one cylinder."""
 
-    force: LoopGains
+    force: ForceLoopGains
     displacement: LoopGains
 
 
@@ -1291,6 +1309,15 @@ def _check_gains(config: StandConfig, add: Callable[[str, str], None]) -> None:
                         "is negative: the loop would drive the valve away from its command;"
                         " expected 0 or more",
                     )
+            if isinstance(gains, ForceLoopGains) and not (
+                0.0 <= gains.motion_compensation <= MAX_MOTION_COMPENSATION
+            ):
+                add(
+                    f"{path}.motion_compensation",
+                    f"is {gains.motion_compensation:g}: it is the share of the valve opening the"
+                    f" nut's motion needs; expected 0 (off) to {MAX_MOTION_COMPENSATION:g} (all of"
+                    " it): more would have the cylinder push the nut along its own motion",
+                )
             if gains.output_limit_a > rated_a * (1 + 1e-9):
                 add(
                     f"{path}.output_limit",

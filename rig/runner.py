@@ -31,7 +31,7 @@ from typing import Any, Protocol, TypeVar, cast
 import numpy as np
 
 from rig.config import CONTROLLER_OK_LINE, StandConfig, whole_scans_rate_hz
-from rig.control import Pidf, PidfGains, RateLimiter
+from rig.control import MotionCompensation, Pidf, PidfGains, RateLimiter
 from rig.safety import (
     ACTION_RANK,
     Action,
@@ -327,6 +327,7 @@ class Runner:
             stand.channels[stand.feedback.bearing_load].units, "lbf"
         )
         self._preload_lbf = stand.bearings.locknut_preload_n / conversion_factor("lbf", "N")
+        self._lead_per_rad_m = stand.screw.lead_m / (2 * math.pi)
         self.derived = [
             DerivedSignal(SPHERICAL_BEARING, "lbf", self._spherical_bearing),
             *plan.derived,
@@ -398,6 +399,7 @@ class Runner:
         #: The running step's own limits.
         self._step_limits = LimitBank([])
         self._controllers: dict[tuple[str, str], Pidf] = {}
+        self._compensations: dict[str, MotionCompensation] = {}
         self._hydraulic = _Hydraulic()
         self._motor = _Motor()
         self._valve_current_a = 0.0
@@ -1395,10 +1397,48 @@ class Runner:
             )
         return self._controllers[key]
 
+    def _motion_compensation(self) -> MotionCompensation:
+        """The fitted cylinder's force loop compensation for the motion the motor gives the nut."""
+        cylinder_name = self._hydraulic.cylinder or next(iter(self.stand.cylinders))
+        compensation = self._compensations.get(cylinder_name)
+        if compensation is None:
+            cylinder = self.stand.cylinders[cylinder_name]
+            hydraulics = self.stand.hydraulics
+            valve = hydraulics.servo_valve
+            compensation = MotionCompensation(
+                share=self.stand.control[cylinder_name].force.motion_compensation,
+                cap_area_m2=cylinder.cap_area_m2,
+                annulus_area_m2=cylinder.annulus_area_m2,
+                rated_flow_m3_s=valve.rated_flow_m3_s,
+                rated_drop_pa=valve.rated_pressure_drop_pa,
+                rated_current_a=valve.rated_current_a,
+                supply_pa=hydraulics.pump.relief_pressure_pa,
+            )
+            self._compensations[cylinder_name] = compensation
+        return compensation
+
     def _feedback(self, mode: str) -> float:
         if mode == "force":
             return float(self._last_values[self._column[self.stand.feedback.force]] * self._to_n)
         return float(self._last_values[self._column[self.stand.feedback.displacement]] * self._to_m)
+
+    def _imposed_nut_speed_m_s(self) -> float:
+        """The speed at which the motor is moving the nut along the screw, for the compensation.
+
+        It is the drive's measured speed, so the valve follows what the nut
+        does, the drive's lag at a reversal included, and only while a motor
+        command without a torque limit runs: the motor then imposes the
+        motion. A torque-limited command lets the load move the nut, and
+        compensating that motion would push the nut along it.
+        """
+        motor = self._motor
+        command = motor.command
+        if not (motor.enabled and self.plan.motor_coupled) or self.machine.state is RunState.SAFING:
+            return 0.0
+        if command is None or command.torque_limit_nm is not None or motor.mode == "torque":
+            return 0.0
+        speed_rad_s = self._drive.screw_speed_rev_s * 2 * math.pi
+        return speed_rad_s * self._lead_per_rad_m if math.isfinite(speed_rad_s) else 0.0
 
     def _control(self, t_s: float) -> None:
         hydraulic = self._hydraulic
@@ -1414,7 +1454,14 @@ class Runner:
         if hydraulic.cylinder is not None:
             controller = self._controller(hydraulic.mode)
             feedback = self._feedback(hydraulic.mode)
-            self._valve_current_a = controller.update(hydraulic.setpoint, feedback, hydraulic.rate)
+            compensation_a = (
+                self._motion_compensation().current_a(self._imposed_nut_speed_m_s(), feedback)
+                if hydraulic.mode == "force"
+                else 0.0
+            )
+            self._valve_current_a = controller.update(
+                hydraulic.setpoint, feedback, hydraulic.rate, compensation_a
+            )
             self.io.set_valve_current(self._valve_current_a)
             if self.machine.state is not RunState.SAFING or self._unloading:
                 self._watch_errors(hydraulic.setpoint - feedback, t_s)

@@ -131,6 +131,21 @@ CASES: list[tuple[str, Mutation, str]] = [
     ),
     ("gain-negative", _set("control.large.force.kp", "-2e-3 mA/lbf"), "force.kp: is negative"),
     (
+        "motion-compensation-beyond-its-range",
+        _set("control.medium.force.motion_compensation", 1.5),
+        "medium.force.motion_compensation: is 1.5: it is the share of the valve opening",
+    ),
+    (
+        "motion-compensation-on-a-displacement-loop",
+        _set("control.medium.displacement.motion_compensation", 1.0),
+        "control.medium.displacement.motion_compensation",
+    ),
+    (
+        "motion-compensation-not-a-number",
+        _set("control.medium.force.motion_compensation", "full"),
+        "control.medium.force.motion_compensation",
+    ),
+    (
         "output-limit-beyond-the-valve",
         _set("control.large.force.output_limit", "150 mA"),
         "150 mA is more than the servo valve's rated 15 mA",
