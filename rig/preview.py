@@ -41,6 +41,10 @@ MAX_PLAN_S = 30 * 86_400.0
 FLOW_CHECK_RATE_HZ = 10_000.0
 FLOW_CHECK_MAX_SAMPLES = 2_000_000
 
+#: Samples per second at which the nut's motion under a held force is checked against
+#: the valve (its speeds change no faster than the drive's position loop follows).
+MOTION_CHECK_RATE_HZ = 1_000.0
+
 
 @dataclass(frozen=True)
 class Violation:
@@ -137,6 +141,7 @@ def _check_scan_rate(stand: StandConfig, scan_rate_hz: float, result: PlanCheck)
 
 def _check_step(step: Step, stand: StandConfig, result: PlanCheck, article: str) -> float | None:
     add = result.violations.append
+    warn = result.warnings.append
     if step.cylinder is not None and step.cylinder not in stand.cylinders:
         add(Violation("cylinder", f"the stand has no cylinder {step.cylinder!r}"))
         return None
@@ -149,19 +154,17 @@ def _check_step(step: Step, stand: StandConfig, result: PlanCheck, article: str)
         return None
     flow = None
     if step.hydraulic is not None and step.cylinder is not None:
-        flow = _check_hydraulic(
-            step, step.hydraulic, step.cylinder, stand, add, result.warnings.append
-        )
+        flow = _check_hydraulic(step, step.hydraulic, step.cylinder, stand, add, warn)
         if step.hydraulic.mode == "force":
-            flow = _check_force_flow(
-                step, step.hydraulic, step.cylinder, stand, article, result.warnings.append
-            )
+            flow = _check_force_flow(step, step.hydraulic, step.cylinder, stand, article, warn)
     if step.motor is not None:
         motor_flow = _check_motor(step, step.motor, stand, add)
         if motor_flow is not None:
             flow = max(flow or 0.0, motor_flow)
+        if step.hydraulic is not None and step.hydraulic.mode == "force" and step.cylinder:
+            _check_motion_flow(step, step.hydraulic, step.motor, step.cylinder, stand, warn)
     if article == "screw":
-        _check_holding_torque(step, stand, add, result.warnings.append)
+        _check_holding_torque(step, stand, add, warn)
     if step.kind is StepKind.SET_DEVICE:
         _check_settings(step, stand, add)
     side_load = step.settings.get("side_load_n")
@@ -533,6 +536,84 @@ def _check_force_flow(
             )
         )
     return float(np.max(demand))
+
+
+def motion_flow(
+    hydraulic: HydraulicCommand, motor: MotorCommand, cylinder_name: str, stand: StandConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Force, nut speed, flow the nut's motion asks of the valve, what it passes, and its drop.
+
+    The piston rides with the nut, so the nut moving at v under a held force
+    F takes Q = |v| A through the valve, A the loaded side's area (the cap
+    end pushing, the annulus pulling). The valve passes Q_r sqrt(dp / dp_r)
+    with dp = p_s - p_L where the cylinder drives the motion (F v > 0: the
+    nut moves the way the load pushes) and p_s + p_L where the motion drives
+    the cylinder, p_L = |F| / A and the supply at relief. Both commands start
+    with the step and are sampled together at MOTION_CHECK_RATE_HZ; a step
+    too long for that is bounded by its peak load and peak speed each way.
+    Speeds are along +x (toward the thrust bearing, the cylinder extending).
+    """
+    lead_per_rad_m = stand.screw.lead_m / (2 * math.pi)
+    duration_s = max(hydraulic.waveform.duration_s, motor.waveform.duration_s)
+    if duration_s * MOTION_CHECK_RATE_HZ > FLOW_CHECK_MAX_SAMPLES:
+        low, high = hydraulic.waveform.extremes()
+        load_n = high if abs(high) >= abs(low) else low
+        top_speed_m_s = (
+            peak(motor.waveform) if motor.mode == "velocity" else motor.waveform.max_rate()
+        ) * lead_per_rad_m
+        force_n = np.array([load_n, load_n])
+        speed_m_s = np.array([top_speed_m_s, -top_speed_m_s])
+    else:
+        samples = max(3, math.ceil(duration_s * MOTION_CHECK_RATE_HZ))
+        t_s = np.linspace(0.0, duration_s, samples)
+        force_n = np.asarray(hydraulic.waveform.value(t_s), dtype=float)
+        motion = np.asarray(motor.waveform.value(t_s), dtype=float)
+        screw_speed = motion if motor.mode == "velocity" else np.gradient(motion, t_s)
+        speed_m_s = screw_speed * lead_per_rad_m
+    cylinder = stand.cylinders[cylinder_name]
+    area_m2 = np.where(force_n >= 0, cylinder.cap_area_m2, cylinder.annulus_area_m2)
+    demand_m3_s = np.abs(speed_m_s) * area_m2
+    supply_pa = stand.hydraulics.pump.relief_pressure_pa
+    load_pa = np.abs(force_n) / area_m2
+    drop_pa = np.where(force_n * speed_m_s > 0, supply_pa - load_pa, supply_pa + load_pa)
+    valve = stand.hydraulics.servo_valve
+    capacity_m3_s = valve.rated_flow_m3_s * np.sqrt(
+        np.clip(drop_pa, 0.0, None) / valve.rated_pressure_drop_pa
+    )
+    return force_n, speed_m_s, demand_m3_s, capacity_m3_s, drop_pa
+
+
+def _check_motion_flow(
+    step: Step,
+    hydraulic: HydraulicCommand,
+    motor: MotorCommand,
+    cylinder_name: str,
+    stand: StandConfig,
+    warn: Any,
+) -> None:
+    """A warning where the nut's motion under a held force needs more than the valve passes."""
+    if motor.mode == "torque":
+        return
+    flows = motion_flow(hydraulic, motor, cylinder_name, stand)
+    force_n, speed_m_s, demand, capacity, drop_pa = flows
+    with np.errstate(divide="ignore", invalid="ignore"):
+        share = np.where((demand > 0) & (capacity > 0), demand / capacity, 0.0)
+    worst = int(np.argmax(share))
+    if share[worst] <= 1 + RATING_TOLERANCE:
+        return
+    speed_in_s = convert(abs(float(speed_m_s[worst])), "m/s", "in/s")
+    moves = "extends" if speed_m_s[worst] > 0 else "retracts"
+    warn(
+        Violation(
+            motor.parameter or step.name,
+            f"the nut at {speed_in_s:.3g} in/s {moves} the {cylinder_name} cylinder under"
+            f" {_lbf(abs(float(force_n[worst])))}, which needs {_gal_min(float(demand[worst]))};"
+            f" the {stand.hydraulics.servo_valve.model} passes"
+            f" {_gal_min(float(capacity[worst]))} across the {_psi(float(drop_pa[worst]))} the"
+            f" load leaves it: expect the load to fall short of its command while the cylinder"
+            f" {moves} (up to {speed_in_s / share[worst]:.3g} in/s keeps up)",
+        )
+    )
 
 
 def _check_motor(step: Step, command: MotorCommand, stand: StandConfig, add: Any) -> float | None:

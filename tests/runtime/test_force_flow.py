@@ -18,9 +18,10 @@ import pytest
 from rig.cli import main
 from rig.config import load_stand
 from rig.disk_springs import stack_compliance_m_per_n
-from rig.preview import force_command_flow
+from rig.preview import force_command_flow, motion_flow
+from rig.sequence import HydraulicCommand, MotorCommand
 from rig.units import convert
-from rig.waveforms import Ramp, Sine
+from rig.waveforms import Hold, Ramp, Sequence, Sine
 
 STAND = load_stand(Path(__file__).resolve().parents[2] / "configs" / "stand.toml")
 LBF_N = 4.4482216152605
@@ -138,4 +139,51 @@ def test_a_fast_stiff_arm_cycle_is_warned_about_and_the_default_is_not(
         in3_per_s * 60 / CUBIC_INCHES_PER_GALLON, rel=0.01
     )
     assert main(["preview", "stiff_arm", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["warnings"] == []
+
+
+# The medium cylinder (4.25 in bore, 2 in rod) holding a push while the motor strokes the nut.
+MEDIUM_CAP_IN2 = math.pi * 4.25**2 / 4
+
+
+def test_the_nut_moving_under_a_held_push_asks_speed_times_area_of_the_valve() -> None:
+    """Out at 6 in/s and back at 3 in/s (0.5 in lead) under 30 kip, sampled together."""
+    lead_in = 0.5
+    out_s, back_s = 1.0, 2.0
+    stroke_rad = 6.0 / lead_in * 2 * math.pi
+    motion = Sequence((Ramp(0.0, stroke_rad, out_s), Ramp(stroke_rad, 0.0, back_s)))
+    hold = HydraulicCommand("force", Hold(30_000 * LBF_N, out_s + back_s))
+    force, speed, demand, capacity, _ = motion_flow(
+        hold, MotorCommand("position", motion), "medium", STAND
+    )
+    speed_in_s = speed / 0.0254
+    extending = speed_in_s > 5.9
+    retracting = speed_in_s < -2.9
+    assert extending.sum() > 900 and retracting.sum() > 1900
+    load_psi = 30_000 / MEDIUM_CAP_IN2
+    assert gal_min(float(np.median(demand[extending]))) == pytest.approx(
+        6.0 * MEDIUM_CAP_IN2 * 60 / CUBIC_INCHES_PER_GALLON, rel=1e-6
+    )
+    assert gal_min(float(capacity[extending][0])) == pytest.approx(
+        26.0 * math.sqrt((2500 - load_psi) / 1000), rel=1e-6
+    )
+    assert gal_min(float(capacity[retracting][0])) == pytest.approx(
+        26.0 * math.sqrt((2500 + load_psi) / 1000), rel=1e-6
+    )
+    assert np.all(force == pytest.approx(30_000 * LBF_N))
+
+
+def test_preview_warns_when_the_valve_cannot_feed_the_cylinder_the_nut_extends(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """transverse's 6 in/s under 30 kip: 22.1 gal/min asked, 16.1 passed across 385 psi."""
+    assert main(["preview", "transverse", "--json"]) == 0, "a warning does not refuse"
+    [warning] = json.loads(capsys.readouterr().out)["warnings"]
+    assert (warning["parameter"], warning["step"]) == ("speed", "stroking")
+    demand = 6.0 * MEDIUM_CAP_IN2 * 60 / CUBIC_INCHES_PER_GALLON
+    capacity = 26.0 * math.sqrt((2500 - 30_000 / MEDIUM_CAP_IN2) / 1000)
+    assert f"needs {demand:.3g} gal/min" in warning["message"]
+    assert f"passes {capacity:.3g} gal/min" in warning["message"]
+    assert f"up to {6.0 * capacity / demand:.3g} in/s keeps up" in warning["message"]
+    assert main(["preview", "transverse", "--set", "speed=4 in/s", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["warnings"] == []
