@@ -143,6 +143,8 @@ EXPERIMENT = ExperimentDefinition(
     headline=(
         ("cycles analysed", "cycles_completed", ""),
         ("axial load", "axial_load_lbf", "lbf"),
+        ("lowest axial load", "axial_load_min_lbf", "lbf"),
+        ("highest axial load", "axial_load_max_lbf", "lbf"),
         ("side load", "side_load_percent_of_axial", "% of axial"),
         ("nut torque", "nut_torque_mean_in_lbf", "in*lbf"),
         ("transverse deflection", "transverse_deflection_mean_in", "in"),

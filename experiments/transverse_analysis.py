@@ -69,6 +69,8 @@ def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[st
         "cycles_planned": params["cycles"],
         "side_load_lbf": side_mean,
         "axial_load_lbf": axial_mean,
+        "axial_load_min_lbf": float(np.min(axial)) if axial.size else math.nan,
+        "axial_load_max_lbf": float(np.max(axial)) if axial.size else math.nan,
         "side_load_percent_of_axial": 100.0 * side_mean / axial_mean if axial_mean else math.nan,
         "transverse_deflection_max_in": float(np.max(np.abs(deflection)))
         if deflection.size

@@ -464,6 +464,8 @@ NUT_TORQUE_REST_IN_LBF = 2387.0
 #: A worn nut: torque up 0.2 % and deflection up 0.0001 in with every cycle.
 WEAR_TORQUE_PER_CYCLE = 0.002
 WEAR_DEFLECTION_IN_PER_CYCLE = 1e-4
+#: How far the held axial load swings about its command over each cycle of strokes.
+AXIAL_SWING_LBF = 2000.0
 #: The screw's bending stiffness at the nut, which the side load deflects.
 SCREW_LATERAL_LBF_PER_IN = 25_000.0
 TRANSVERSE_OVERRIDES = ("cycles=20", "stroke=2 in")
@@ -570,8 +572,19 @@ def transverse_run(
         return side_load(t_s) / SCREW_LATERAL_LBF_PER_IN + deflection_rate * worn_for_s
 
     axial_lbf = hydraulic_command(plan, spans, LBF_PER_N)
+    cycles_s = params["cycles"] * period_s
+
+    def thrust_rod(t_s: np.ndarray) -> np.ndarray:
+        """The held load, swinging by AXIAL_SWING_LBF over each whole cycle while the nut moves."""
+        wall_tau = t_s - stroking.t_start_s
+        in_cycle_s = plan_time(wall_tau) - first_cycle_s
+        held = (wall_tau >= held_at_s) & (wall_tau < held_at_s + held_s)
+        swinging = (in_cycle_s >= 0) & (in_cycle_s < cycles_s) & ~held
+        swing = AXIAL_SWING_LBF * np.sin(2 * np.pi * in_cycle_s / period_s)
+        return axial_lbf(t_s) + np.where(swinging, swing, 0.0)
+
     signals: Signals = {
-        "thrust_rod": axial_lbf,
+        "thrust_rod": thrust_rod,
         "thrust_bearing": axial_lbf,
         "force_command": axial_lbf,
         "force_feedback": axial_lbf,
@@ -630,6 +643,9 @@ def check_transverse_results(run: TransverseRun, worn: bool, whole_step: bool = 
     assert results["cycles_completed"] == cycles
     assert results["side_load_lbf"] == pytest.approx(1000.0, abs=0.5)
     assert results["axial_load_lbf"] == pytest.approx(30_000.0, abs=15)
+    # within two of the 12-bit codes (49 lbf each) and the cell's noise
+    assert results["axial_load_min_lbf"] == pytest.approx(30_000.0 - AXIAL_SWING_LBF, abs=100)
+    assert results["axial_load_max_lbf"] == pytest.approx(30_000.0 + AXIAL_SWING_LBF, abs=100)
     assert results["axial_load_target_lbf"] == pytest.approx(30_000.0, rel=1e-9)
     assert results["side_load_percent_of_axial"] == pytest.approx(100 / 30, rel=2e-3)
 
