@@ -2,6 +2,9 @@
 
 Run ``python -m bench.health_figures [OUT_DIR]`` (default docs/figures). It writes
 
+- health_single_current.png, health_single_speed.png: one nominal filter from
+  start-up, actual, noisy and estimated (seed Figs. III.2, III.3);
+- health_single_fault.png: the same filter when the field weakens (Fig. III.4);
 - health_current.png, health_speed.png: actual, noisy and estimated armature
   current and speed (seed Figs. III.6, III.7);
 - health_lowpass.png: the low-pass stages' magnitude response (Fig. III.9);
@@ -32,8 +35,17 @@ import scipy.signal
 from bench.common import markdown_table
 from rig.health import DetectionConfig, HealthMonitor, HealthUpdate, MeasurementNoise
 from rig.health.offline import km_alarm
-from rig.health.scenarios import FAULT_TIME_S, SEED_NOISE, Scenario, seed_bank, seed_case
+from rig.health.scenarios import (
+    FAULT_TIME_S,
+    SEED_NOISE,
+    SINGLE_FILTER_NOISE,
+    Scenario,
+    seed_bank,
+    seed_case,
+    startup_case,
+)
 from rig.health.settings import ESTIMATORS, BankConfig
+from rig.health.single_filter import track
 from rig.health.types import FloatArray
 
 SEEDS = 20
@@ -275,6 +287,57 @@ def multidim_table() -> str:
     return markdown_table(header, rows)
 
 
+def single_filter_figures(out: Path) -> None:
+    """Figures III.2–III.4: one nominal filter, no process noise, from start-up and at the fault."""
+    noise = SINGLE_FILTER_NOISE
+    start_variance = (noise.current_a**2, noise.speed_rad_s**2)
+    startup = startup_case(duration_s=0.5)
+    estimate = track(
+        startup.machine,
+        startup.measurements,
+        startup.inputs,
+        startup.dt_s,
+        noise,
+        (0.0, 0.0),
+        start_variance,
+    ).estimates
+    for column, name, unit, filename in (
+        (0, "Armature current", "A", "health_single_current.png"),
+        (1, "Rotor speed", "rad/s", "health_single_speed.png"),
+    ):
+        _, ax = plt.subplots(figsize=(8, 4))
+        ax.plot(startup.t_s, startup.measurements[:, column], color="0.75", lw=0.6, label="noisy")
+        ax.plot(startup.t_s, startup.true_state[:, column], "k", lw=1.5, label="actual")
+        ax.plot(startup.t_s, estimate[:, column], "C3--", lw=1.0, label="estimated (one filter)")
+        _finish(
+            ax,
+            f"{name} from start-up, one Kalman filter",
+            f"{name.lower()} ({unit})",
+            out / filename,
+        )
+    fault = seed_case(duration_s=1.0, noise=noise, seed=0)
+    start = fault.true_state[0]
+    estimate = track(
+        fault.machine,
+        fault.measurements,
+        fault.inputs,
+        fault.dt_s,
+        noise,
+        (float(start[0]), float(start[1])),
+        start_variance,
+    ).estimates
+    _, ax = plt.subplots(figsize=(8, 4))
+    ax.plot(fault.t_s, fault.measurements[:, 0], color="0.75", lw=0.6, label="noisy")
+    ax.plot(fault.t_s, fault.true_state[:, 0], "k", lw=1.5, label="actual")
+    ax.plot(fault.t_s, estimate[:, 0], "C3", lw=1.2, label="estimated (nominal filter)")
+    _finish(
+        ax,
+        f"Armature current: field to 70 % at {FAULT_TIME_S:g} s, one filter",
+        "armature current (A)",
+        out / "health_single_fault.png",
+    )
+
+
 def seed_figures(out: Path) -> None:
     """Figures III.6, III.7, III.9, III.10, III.11 and the estimator comparison."""
     case = seed_case(duration_s=1.0, seed=0)
@@ -438,6 +501,7 @@ def main(argv: list[str]) -> int:
     """Write the figures and print the tables."""
     out = Path(argv[0]) if argv else Path("docs/figures")
     out.mkdir(parents=True, exist_ok=True)
+    single_filter_figures(out)
     seed_figures(out)
     multidim_figure(out)
     table, outcomes = seed_case_table()

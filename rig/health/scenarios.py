@@ -35,6 +35,8 @@ SEED_MACHINE = MachineParameters(
     km_nm_per_a=MUTUAL_INDUCTANCE_H * FIELD_VOLTAGE_V / FIELD_RESISTANCE_OHM,
 )
 SEED_NOISE = MeasurementNoise(current_a=75.0, speed_rad_s=5.0)
+#: The noise of the seed's single-filter runs (section III.2.2, Figs. III.2–III.4).
+SINGLE_FILTER_NOISE = MeasurementNoise(current_a=125.0, speed_rad_s=6.25)
 
 
 def seed_bank(**changes: object) -> BankConfig:
@@ -161,4 +163,43 @@ def seed_case(
         measurements=measurements,
         inputs=inputs,
         fault_time_s=fault_time_s if faulted else None,
+    )
+
+
+def startup_case(
+    *,
+    duration_s: float = 1.0,
+    sample_rate_hz: float = SAMPLE_RATE_HZ,
+    noise: MeasurementNoise = SINGLE_FILTER_NOISE,
+    seed: int = 0,
+) -> Scenario:
+    """The seed's machine started from rest: full voltage and its load from t = 0, healthy.
+
+    The armature current rises towards V/R_a until the back-EMF builds; the
+    machine settles at the steady state of the seed's case (633 A,
+    64.6 rad/s) within a few tenths of a second.
+    """
+    dt_s = 1.0 / sample_rate_hz
+    n_samples = round(duration_s * sample_rate_hz)
+    t_s = np.arange(n_samples) * dt_s
+    inputs = np.column_stack(
+        (np.full(n_samples, TERMINAL_VOLTAGE_V), np.full(n_samples, LOAD_TORQUE_NM))
+    )
+    nominal = SEED_MACHINE
+    parameters = np.tile(
+        [nominal.km_nm_per_a, nominal.armature_resistance_ohm, nominal.damping_nm_s_per_rad],
+        (n_samples, 1),
+    )
+    true_state = simulate(nominal, inputs, dt_s, parameters, (0.0, 0.0))
+    rng = np.random.default_rng(seed)
+    sigma = np.array([noise.current_a, noise.speed_rad_s])
+    return Scenario(
+        machine=nominal,
+        dt_s=dt_s,
+        t_s=t_s,
+        true_state=true_state,
+        true_parameters=parameters,
+        measurements=true_state + rng.standard_normal(true_state.shape) * sigma,
+        inputs=inputs,
+        fault_time_s=None,
     )
