@@ -47,8 +47,9 @@ def test_started_from_rest_the_machine_settles_where_torque_and_voltage_balance(
 
 
 def test_one_filter_tracks_current_and_speed_from_start_up_through_the_noise() -> None:
+    """Started from a wrong guess (500 A, 50 rad/s), so the measurements must correct it."""
     case = startup_case()
-    estimate = nominal_filter(case.measurements, case.inputs, (0.0, 0.0)).estimates
+    estimate = nominal_filter(case.measurements, case.inputs, (500.0, 50.0)).estimates
     settled = case.t_s >= 0.1
     filter_rms = np.sqrt(np.mean((estimate[settled] - case.true_state[settled]) ** 2, axis=0))
     noise_rms = np.sqrt(
