@@ -825,12 +825,19 @@ class ErrorDetector(_Model):
 
 
 class ErrorDetectors(_Model):
-    """The error detectors of the hydraulic loops and the motor position."""
+    """The error detectors of the hydraulic loops and the motor position.
+
+    `load_cells`, when given, watches the two load cells in series in the
+    axial load path (`feedback.force` and `feedback.bearing_load`): they carry
+    the same load, so a difference beyond its limit is a stuck or drifting
+    cell, which the force loop, closed on one of them, cannot see.
+    """
 
     force: ErrorDetector
     displacement: ErrorDetector
     motor_position: ErrorDetector
     motor_velocity: ErrorDetector
+    load_cells: ErrorDetector | None = None
 
 
 class StallDetector(_Model):
@@ -1048,6 +1055,7 @@ def _prepare_tables(raw: dict[str, Any]) -> dict[str, Any]:
                 ("displacement", "m"),
                 ("motor_position", "rad"),
                 ("motor_velocity", "rad/s"),
+                ("load_cells", "N"),
             ):
                 detector = errors.get(key)
                 if isinstance(detector, dict) and "limit" in detector:
@@ -1097,6 +1105,12 @@ def _prepare_gains(data: dict[str, Any]) -> None:
                 converted[cylinder][mode] = gains
                 continue
             table = dict(gains)
+            if mode == "displacement" and "motion_compensation" in table:
+                raise _KeyError(
+                    f"control.{cylinder}.displacement.motion_compensation",
+                    "only a force loop compensates for the nut's motion (a displacement loop"
+                    f" moves the piston itself); expected it in [control.{cylinder}.force]",
+                )
             for key, unit in units.items():
                 if key in table:
                     table[key] = _in_units(f"control.{cylinder}.{mode}.{key}", table[key], unit)
@@ -1309,14 +1323,9 @@ def _check_gains(config: StandConfig, add: Callable[[str, str], None]) -> None:
                         "is negative: the loop would drive the valve away from its command;"
                         " expected 0 or more",
                     )
-            if isinstance(gains, ForceLoopGains) and not (
-                0.0 <= gains.motion_compensation <= MAX_MOTION_COMPENSATION
-            ):
-                add(
-                    f"{path}.motion_compensation",
-                    f"is {gains.motion_compensation:g}: it is the share of the valve opening the"
-                    f" nut's motion needs; expected 0 (off) to {MAX_MOTION_COMPENSATION:g} (all of"
-                    " it): more would have the cylinder push the nut along its own motion",
+            if isinstance(gains, ForceLoopGains):
+                _check_motion_compensation(
+                    gains.motion_compensation, f"{path}.motion_compensation", add
                 )
             if gains.output_limit_a > rated_a * (1 + 1e-9):
                 add(
@@ -1325,6 +1334,23 @@ def _check_gains(config: StandConfig, add: Callable[[str, str], None]) -> None:
                     f" {rated_a * 1e3:.4g} mA: the loop would wind up asking for current the"
                     " valve does not take; expected at most the rated current",
                 )
+
+
+def _check_motion_compensation(share: float, path: str, add: Callable[[str, str], None]) -> None:
+    """A share of the reckoned valve opening, from 0 (off) to all of it."""
+    expected = f"expected 0 (off) to {MAX_MOTION_COMPENSATION:g} (all of it)"
+    if not math.isfinite(share) or share < 0:
+        add(
+            path,
+            f"is {share:g}: it is the share of the valve opening the nut's motion needs, and a"
+            f" negative one would close the valve against the motion; {expected}",
+        )
+    elif share > MAX_MOTION_COMPENSATION:
+        add(
+            path,
+            f"is {share:g}: it is the share of the valve opening the nut's motion needs, and"
+            f" more than all of it would have the cylinder push the nut along; {expected}",
+        )
 
 
 def _check_limits_usable(config: StandConfig, add: Callable[[str, str], None]) -> None:

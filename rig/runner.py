@@ -379,6 +379,26 @@ class Runner:
             errors.motor_velocity.action,
             "rev/s",
         )
+        load_cells = errors.load_cells
+        self._load_cell_error = (
+            ErrorWatch(
+                "load-cell disagreement",
+                load_cells.limit,
+                load_cells.duration_s,
+                load_cells.action,
+                "lbf",
+                f"{stand.feedback.force} and {stand.feedback.bearing_load} carry the same load in"
+                " series (a stuck or drifting load cell?)",
+            )
+            if load_cells is not None
+            else None
+        )
+        self._to_lbf = 1 / conversion_factor("lbf", "N")
+        self._bearing_to_n = conversion_factor(
+            stand.channels[stand.feedback.bearing_load].units, "N"
+        )
+        #: A shunt check is switched in: one bridge reads its shunt, not the load.
+        self._shunting = False
         stall = stand.safety.stall
         self._stall = ErrorWatch(
             "motor torque",
@@ -400,6 +420,7 @@ class Runner:
         self._step_limits = LimitBank([])
         self._controllers: dict[tuple[str, str], Pidf] = {}
         self._compensations: dict[str, MotionCompensation] = {}
+        self._compensation_a = 0.0
         self._hydraulic = _Hydraulic()
         self._motor = _Motor()
         self._valve_current_a = 0.0
@@ -800,7 +821,14 @@ class Runner:
         hydraulic = self._hydraulic
         feedback = self._feedback(command.mode)
         if command.mode != hydraulic.mode:
-            self._controller(command.mode).transfer(self._valve_current_a, feedback, feedback)
+            compensation_a = (
+                self._motion_compensation().current_a(self._imposed_nut_speed_m_s(), feedback)
+                if command.mode == "force"
+                else 0.0
+            )
+            self._controller(command.mode).transfer(
+                self._valve_current_a, feedback, feedback, feedforward=compensation_a
+            )
             hydraulic.mode = command.mode
         hydraulic.origin = 0.0 if command.absolute else feedback
         self._force_error.reset()
@@ -883,7 +911,13 @@ class Runner:
         failed = []
         for channel in settings.pop("shunt_check", ()):
             self._settle(0.02)
-            result = self._beside_the_loop(partial(self._shunt_check, channel), shunting=True)
+            self._shunting = True
+            try:
+                result = self._beside_the_loop(partial(self._shunt_check, channel), shunting=True)
+            finally:
+                self._shunting = False
+            if self._load_cell_error is not None:
+                self._load_cell_error.reset()
             verdict = "pass" if result.passed else "FAIL"
             self._event(
                 "info" if result.passed else "error",
@@ -1440,6 +1474,23 @@ class Runner:
         speed_rad_s = self._drive.screw_speed_rev_s * 2 * math.pi
         return speed_rad_s * self._lead_per_rad_m if math.isfinite(speed_rad_s) else 0.0
 
+    def _compensation_now(self, feedback: float) -> float:
+        """This tick's motion compensation current for the force loop (0 in other modes).
+
+        A late tick keeps the last on-time tick's: its force reading comes from
+        the scan's backlog while the drive's speed is this instant's, and
+        compensating a motion the stale reading has not seen yet makes the
+        load overshoot; held, the late loop acts as an uncompensated one
+        (decision 0024).
+        """
+        if self._hydraulic.mode != "force":
+            self._compensation_a = 0.0
+        elif not self._watchdog.late_in_a_row or self.machine.state is RunState.SAFING:
+            self._compensation_a = self._motion_compensation().current_a(
+                self._imposed_nut_speed_m_s(), feedback
+            )
+        return self._compensation_a
+
     def _control(self, t_s: float) -> None:
         hydraulic = self._hydraulic
         command = hydraulic.command
@@ -1454,17 +1505,14 @@ class Runner:
         if hydraulic.cylinder is not None:
             controller = self._controller(hydraulic.mode)
             feedback = self._feedback(hydraulic.mode)
-            compensation_a = (
-                self._motion_compensation().current_a(self._imposed_nut_speed_m_s(), feedback)
-                if hydraulic.mode == "force"
-                else 0.0
-            )
+            compensation_a = self._compensation_now(feedback)
             self._valve_current_a = controller.update(
                 hydraulic.setpoint, feedback, hydraulic.rate, compensation_a
             )
             self.io.set_valve_current(self._valve_current_a)
             if self.machine.state is not RunState.SAFING or self._unloading:
                 self._watch_errors(hydraulic.setpoint - feedback, t_s)
+                self._watch_load_cells(t_s)
         motor = self._motor
         if motor.command is not None and not hydraulic.frozen:
             elapsed = t_s - motor.started_s
@@ -1497,6 +1545,21 @@ class Runner:
             trip = self._force_error.update(error, t_s, 1 / self._to_n)
         else:
             trip = self._displacement_error.update(error, t_s, 1 / self._to_m)
+        if trip is not None:
+            self._pending_trips.append(trip)
+
+    def _watch_load_cells(self, t_s: float) -> None:
+        """The two load cells in series must read the same load; not while a shunt is in."""
+        watch = self._load_cell_error
+        if watch is None or self._shunting:
+            return
+        if self._shunt_checks and any(worker.is_alive() for worker in self._shunt_checks):
+            watch.reset()  # an interrupted shunt check is still switching its shunt off
+            return
+        values, column, feedback = self._last_values, self._column, self.stand.feedback
+        rod_n = float(values[column[feedback.force]]) * self._to_n
+        bearing_n = float(values[column[feedback.bearing_load]]) * self._bearing_to_n
+        trip = watch.update(rod_n - bearing_n, t_s, self._to_lbf)
         if trip is not None:
             self._pending_trips.append(trip)
 

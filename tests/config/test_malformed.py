@@ -133,12 +133,19 @@ CASES: list[tuple[str, Mutation, str]] = [
     (
         "motion-compensation-beyond-its-range",
         _set("control.medium.force.motion_compensation", 1.5),
-        "medium.force.motion_compensation: is 1.5: it is the share of the valve opening",
+        "medium.force.motion_compensation: is 1.5: it is the share of the valve opening the"
+        " nut's motion needs, and more than all of it",
+    ),
+    (
+        "motion-compensation-below-zero",
+        _set("control.medium.force.motion_compensation", -0.5),
+        "motion_compensation: is -0.5: it is the share of the valve opening the nut's motion"
+        " needs, and a negative one would close the valve against the motion",
     ),
     (
         "motion-compensation-on-a-displacement-loop",
         _set("control.medium.displacement.motion_compensation", 1.0),
-        "control.medium.displacement.motion_compensation",
+        "control.medium.displacement.motion_compensation: only a force loop compensates",
     ),
     (
         "motion-compensation-not-a-number",

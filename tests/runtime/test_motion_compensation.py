@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,8 @@ from experiments.logdata import LogData
 from rig.cli import main
 from rig.config import StandConfig, load_stand
 from rig.runner import Runner, RunOptions
-from rig.sequence import HydraulicCommand, MotorCommand, Plan, profile, ramp
+from rig.safety import RunState
+from rig.sequence import HydraulicCommand, MotorCommand, Plan, hold, profile, ramp
 from rig.waveforms import Hold
 from tests.runtime.fake_stand import FakeStand
 
@@ -91,7 +93,12 @@ def valve_currents_a(stand: StandConfig, torque_limit_nm: float | None) -> list[
         ),
     )
     fake = FakeStand(stand)
-    options = RunOptions(
+    assert Runner(fake, stand, plan, fake_options()).execute().status == "completed"
+    return fake.valve_history
+
+
+def fake_options() -> RunOptions:
+    return RunOptions(
         backend="sim",
         scan_rate_hz=2000.0,
         control_rate_hz=1000.0,
@@ -99,19 +106,86 @@ def valve_currents_a(stand: StandConfig, torque_limit_nm: float | None) -> list[
         late_tick_threshold=50,
         yes=True,
     )
-    assert Runner(fake, stand, plan, options).execute().status == "completed"
-    return fake.valve_history
 
 
 def test_the_motor_turning_the_screw_opens_the_valve_for_the_nut_s_motion() -> None:
-    """0.25 in/s of the nut on the 8 in bore under 20 kip: about 1.3 mA more at first."""
+    """0.25 in/s of the nut out on the 8 in bore under 20 kip: 1.3 mA more, opening P to A."""
     compensated = valve_currents_a(stand_with_compensation(1.0), torque_limit_nm=None)
     plain = valve_currents_a(stand_with_compensation(0.0), torque_limit_nm=None)
     ticks = min(len(compensated), len(plain))
-    assert max(abs(a - b) for a, b in zip(compensated[:ticks], plain[:ticks], strict=True)) > 1e-3
+    differences = np.subtract(compensated[:ticks], plain[:ticks])
+    largest = differences[np.argmax(np.abs(differences))]
+    assert largest > 1e-3, "more current, and of the sign that extends the piston"
 
 
 def test_a_torque_limited_motor_lets_the_load_move_the_nut_uncompensated() -> None:
     compensated = valve_currents_a(stand_with_compensation(1.0), torque_limit_nm=500.0)
     plain = valve_currents_a(stand_with_compensation(0.0), torque_limit_nm=500.0)
     assert compensated == plain
+
+
+def armed_runner(stand: StandConfig = STAND, coupled: bool = True) -> Runner:
+    """A runner as it stands mid-plan: the large cylinder in force control, the drive enabled."""
+    plan = Plan("compensation", (hold("hold", "large", "force", 20_000 * LBF_N, 1.0),))
+    if not coupled:
+        plan = replace(plan, motor_coupled=False)
+    runner = Runner(FakeStand(stand), stand, plan, fake_options())
+    runner._hydraulic.cylinder, runner._hydraulic.mode = "large", "force"
+    runner._motor.enabled = True
+    runner._motor.mode = "velocity"
+    runner._motor.command = MotorCommand("velocity", Hold(math.pi, 1.0))
+    runner._drive = replace(runner._drive, screw_speed_rev_s=0.5)
+    return runner
+
+
+#: The nut's speed at 0.5 rev/s of the 0.5 in lead screw, m/s.
+NUT_SPEED_M_S = 0.5 * 0.5 * 0.0254
+
+
+def test_the_imposed_speed_is_the_drive_s_screw_speed_through_the_lead() -> None:
+    assert armed_runner()._imposed_nut_speed_m_s() == pytest.approx(NUT_SPEED_M_S)
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        "drive disabled",
+        "coupling removed",
+        "safe state",
+        "torque mode",
+        "torque limited",
+        "no command",
+        "speed not read",
+    ],
+)
+def test_no_compensation_where_the_motor_does_not_impose_the_motion(case: str) -> None:
+    runner = armed_runner(coupled=case != "coupling removed")
+    motor = runner._motor
+    if case == "drive disabled":
+        motor.enabled = False
+    elif case == "safe state":
+        runner.machine.state = RunState.SAFING
+    elif case == "torque mode":
+        motor.mode = "torque"
+    elif case == "torque limited":
+        motor.command = MotorCommand("velocity", Hold(math.pi, 1.0), torque_limit_nm=500.0)
+    elif case == "no command":
+        motor.command = None
+    elif case == "speed not read":
+        runner._drive = replace(runner._drive, screw_speed_rev_s=math.nan)
+    assert runner._imposed_nut_speed_m_s() == 0.0
+
+
+def test_a_late_tick_keeps_the_last_on_time_tick_s_compensation() -> None:
+    runner = armed_runner()
+    force_n = 20_000 * LBF_N
+    on_time_a = runner._compensation_now(force_n)
+    assert on_time_a == pytest.approx(
+        runner._motion_compensation().current_a(NUT_SPEED_M_S, force_n)
+    )
+    assert on_time_a > 0
+    runner._drive = replace(runner._drive, screw_speed_rev_s=2.0)
+    runner._watchdog.late_in_a_row = 1
+    assert runner._compensation_now(force_n) == on_time_a
+    runner._watchdog.late_in_a_row = 0
+    assert runner._compensation_now(force_n) == pytest.approx(4 * on_time_a)
