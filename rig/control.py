@@ -167,8 +167,8 @@ class MotionCompensation:
             return 0.0
         area_m2 = self.cap_area_m2 if force_n >= 0 else self.annulus_area_m2
         load_pa = abs(force_n) / area_m2
-        drives = force_n * nut_speed_m_s > 0
-        drop_pa = self.supply_pa - load_pa if drives else self.supply_pa + load_pa
+        cylinder_drives_motion = force_n * nut_speed_m_s > 0
+        drop_pa = self.supply_pa - load_pa if cylinder_drives_motion else self.supply_pa + load_pa
         drop_pa = max(drop_pa, MIN_DROP_SHARE * self.rated_drop_pa)
         opening = (
             nut_speed_m_s

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -538,9 +538,19 @@ def _check_force_flow(
     return float(np.max(demand))
 
 
+class MotionFlow(NamedTuple):
+    """The nut's motion under a held force, sampled together: SI, speeds along +x."""
+
+    force_n: np.ndarray
+    speed_m_s: np.ndarray
+    demand_m3_s: np.ndarray
+    capacity_m3_s: np.ndarray
+    drop_pa: np.ndarray
+
+
 def motion_flow(
     hydraulic: HydraulicCommand, motor: MotorCommand, cylinder_name: str, stand: StandConfig
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+) -> MotionFlow:
     """Force, nut speed, flow the nut's motion asks of the valve, what it passes, and its drop.
 
     The piston rides with the nut, so the nut moving at v under a held force
@@ -580,7 +590,7 @@ def motion_flow(
     capacity_m3_s = valve.rated_flow_m3_s * np.sqrt(
         np.clip(drop_pa, 0.0, None) / valve.rated_pressure_drop_pa
     )
-    return force_n, speed_m_s, demand_m3_s, capacity_m3_s, drop_pa
+    return MotionFlow(force_n, speed_m_s, demand_m3_s, capacity_m3_s, drop_pa)
 
 
 def _check_motion_flow(
