@@ -119,8 +119,12 @@ def seed_case(
     load_variation_hz: float = 2.0,
     noise: MeasurementNoise = SEED_NOISE,
     seed: int = 0,
+    from_rest: bool = False,
 ) -> Scenario:
     """The seed's case; pass None for all three faults to run it healthy.
+
+    It starts in steady state, or with `from_rest` at standstill with no
+    current (the start-up of the seed's single-filter runs).
 
     load_variation_fraction adds a sinusoidal swing of that size to the load
     torque, which the seed's constant load lacks and a multi-parameter bank
@@ -149,7 +153,9 @@ def seed_case(
         value is not None
         for value in (fault_km_fraction, fault_resistance_fraction, fault_damping_nm_s_per_rad)
     )
-    initial_state = steady_state(nominal, TERMINAL_VOLTAGE_V, LOAD_TORQUE_NM)
+    initial_state = (
+        (0.0, 0.0) if from_rest else steady_state(nominal, TERMINAL_VOLTAGE_V, LOAD_TORQUE_NM)
+    )
     true_state = simulate(nominal, inputs, dt_s, parameters, initial_state)
     rng = np.random.default_rng(seed)
     sigma = np.array([noise.current_a, noise.speed_rad_s])
@@ -179,27 +185,11 @@ def startup_case(
     machine settles at the steady state of the seed's case (633 A,
     64.6 rad/s) within a few tenths of a second.
     """
-    dt_s = 1.0 / sample_rate_hz
-    n_samples = round(duration_s * sample_rate_hz)
-    t_s = np.arange(n_samples) * dt_s
-    inputs = np.column_stack(
-        (np.full(n_samples, TERMINAL_VOLTAGE_V), np.full(n_samples, LOAD_TORQUE_NM))
-    )
-    nominal = SEED_MACHINE
-    parameters = np.tile(
-        [nominal.km_nm_per_a, nominal.armature_resistance_ohm, nominal.damping_nm_s_per_rad],
-        (n_samples, 1),
-    )
-    true_state = simulate(nominal, inputs, dt_s, parameters, (0.0, 0.0))
-    rng = np.random.default_rng(seed)
-    sigma = np.array([noise.current_a, noise.speed_rad_s])
-    return Scenario(
-        machine=nominal,
-        dt_s=dt_s,
-        t_s=t_s,
-        true_state=true_state,
-        true_parameters=parameters,
-        measurements=true_state + rng.standard_normal(true_state.shape) * sigma,
-        inputs=inputs,
-        fault_time_s=None,
+    return seed_case(
+        fault_km_fraction=None,
+        duration_s=duration_s,
+        sample_rate_hz=sample_rate_hz,
+        noise=noise,
+        seed=seed,
+        from_rest=True,
     )
