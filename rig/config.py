@@ -816,7 +816,8 @@ class ErrorDetector(_Model):
     """A loop's command-minus-feedback limit, held for a time before it trips.
 
     `limit` is in the loop's own terms, converted to SI: N for the force loop,
-    m for displacement, rad and rad/s for the motor's position and speed.
+    m for displacement, rad and rad/s for the motor's position and speed, N
+    for the difference of the two load cells.
     """
 
     limit: float
@@ -1064,8 +1065,8 @@ def _prepare_tables(raw: dict[str, Any]) -> dict[str, Any]:
                     if not detector["limit"] > 0:
                         raise _KeyError(
                             where,
-                            "must be above zero: the loop trips when its error stays beyond"
-                            " it, and no error is below zero",
+                            "must be above zero: the detector trips when its error stays"
+                            " beyond it, and no error is below zero",
                         )
         for name, table in limits.items():
             channel = table.get("channel")

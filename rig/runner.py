@@ -397,8 +397,6 @@ class Runner:
         self._bearing_to_n = conversion_factor(
             stand.channels[stand.feedback.bearing_load].units, "N"
         )
-        #: A shunt check is switched in: one bridge reads its shunt, not the load.
-        self._shunting = False
         stall = stand.safety.stall
         self._stall = ErrorWatch(
             "motor torque",
@@ -777,10 +775,12 @@ class Runner:
             raise _StopRunError(
                 "aborted", f"step {step.name!r} needs the {step.cylinder} cylinder", True
             )
-        if step.hydraulic is not None:
-            self._engage_hydraulic(step.hydraulic)
+        # the motor first: a force loop taking over carries the motion compensation of the
+        # nut's new command across the switch
         if step.motor is not None:
             self._engage_motor(step.motor)
+        if step.hydraulic is not None:
+            self._engage_hydraulic(step.hydraulic)
         self._step_limits = LimitBank([self._step_detector(limit) for limit in step.limits])
         if step.cycles_channel and step.cycle_period_s:
             self._cycle_state = {
@@ -821,15 +821,13 @@ class Runner:
         hydraulic = self._hydraulic
         feedback = self._feedback(command.mode)
         if command.mode != hydraulic.mode:
-            compensation_a = (
-                self._motion_compensation().current_a(self._imposed_nut_speed_m_s(), feedback)
-                if command.mode == "force"
-                else 0.0
-            )
-            self._controller(command.mode).transfer(
-                self._valve_current_a, feedback, feedback, feedforward=compensation_a
-            )
             hydraulic.mode = command.mode
+            self._controller(command.mode).transfer(
+                self._valve_current_a,
+                feedback,
+                feedback,
+                feedforward=self._compensation_now(feedback),
+            )
         hydraulic.origin = 0.0 if command.absolute else feedback
         self._force_error.reset()
         self._displacement_error.reset()
@@ -911,13 +909,7 @@ class Runner:
         failed = []
         for channel in settings.pop("shunt_check", ()):
             self._settle(0.02)
-            self._shunting = True
-            try:
-                result = self._beside_the_loop(partial(self._shunt_check, channel), shunting=True)
-            finally:
-                self._shunting = False
-            if self._load_cell_error is not None:
-                self._load_cell_error.reset()
+            result = self._beside_the_loop(partial(self._shunt_check, channel), shunting=True)
             verdict = "pass" if result.passed else "FAIL"
             self._event(
                 "info" if result.passed else "error",
@@ -1485,6 +1477,7 @@ class Runner:
         """
         if self._hydraulic.mode != "force":
             self._compensation_a = 0.0
+        # the safe state counts no late ticks; computed afresh there, it is 0
         elif not self._watchdog.late_in_a_row or self.machine.state is RunState.SAFING:
             self._compensation_a = self._motion_compensation().current_a(
                 self._imposed_nut_speed_m_s(), feedback
@@ -1549,12 +1542,16 @@ class Runner:
             self._pending_trips.append(trip)
 
     def _watch_load_cells(self, t_s: float) -> None:
-        """The two load cells in series must read the same load; not while a shunt is in."""
+        """The two load cells in series must read the same load; not while a shunt is in.
+
+        A shunt check made inline ticks without control, so this is not
+        called then; one on its own thread (a paced stand) is a live worker.
+        """
         watch = self._load_cell_error
-        if watch is None or self._shunting:
+        if watch is None:
             return
         if self._shunt_checks and any(worker.is_alive() for worker in self._shunt_checks):
-            watch.reset()  # an interrupted shunt check is still switching its shunt off
+            watch.reset()
             return
         values, column, feedback = self._last_values, self._column, self.stand.feedback
         rod_n = float(values[column[feedback.force]]) * self._to_n

@@ -153,6 +153,11 @@ CASES: list[tuple[str, Mutation, str]] = [
         "control.medium.force.motion_compensation",
     ),
     (
+        "load-cell-limit-below-zero",
+        _set("safety.errors.load_cells.limit", "-3 kip"),
+        "safety.errors.load_cells.limit: must be above zero: the detector trips",
+    ),
+    (
         "output-limit-beyond-the-valve",
         _set("control.large.force.output_limit", "150 mA"),
         "150 mA is more than the servo valve's rated 15 mA",

@@ -3,7 +3,7 @@
 transverse holds 30 kip while the nut strokes at 6 in/s. A stuck cell reads
 a load the loop is content with, so no loop error grows: the rod and bearing
 cells, which carry the same load in series, are compared instead
-(`safety.errors.load_cells`: 3 kip for 50 ms in the shipped config).
+(`safety.errors.load_cells`: 3 kip for 20 ms in the shipped config).
 """
 
 from __future__ import annotations

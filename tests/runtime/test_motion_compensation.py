@@ -21,6 +21,7 @@ import tomli_w
 from experiments.logdata import LogData
 from rig.cli import main
 from rig.config import StandConfig, load_stand
+from rig.control import Pidf
 from rig.runner import Runner, RunOptions
 from rig.safety import RunState
 from rig.sequence import HydraulicCommand, MotorCommand, Plan, hold, profile, ramp
@@ -189,3 +190,40 @@ def test_a_late_tick_keeps_the_last_on_time_tick_s_compensation() -> None:
     assert runner._compensation_now(force_n) == on_time_a
     runner._watchdog.late_in_a_row = 0
     assert runner._compensation_now(force_n) == pytest.approx(4 * on_time_a)
+
+
+def test_a_force_loop_taking_over_while_the_nut_moves_carries_the_compensation(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Displacement, then force control, the screw turning at 0.5 rev/s through both steps.
+
+    The force loop's bumpless transfer must count the compensation of the
+    nut's motion, or the valve jumps by it on the first force tick.
+    """
+    turning = MotorCommand("velocity", Hold(math.pi, 0.5))
+    plan = Plan(
+        "takeover",
+        (
+            ramp("load", "large", "force", 0.0, 20_000 * LBF_N, 40_000 * LBF_N),
+            profile("position", "large", HydraulicCommand("displacement", Hold(0.0, 0.5)), turning),
+            profile(
+                "force", "large", HydraulicCommand("force", Hold(20_000 * LBF_N, 0.5)), turning
+            ),
+        ),
+    )
+    carried: list[tuple[float, float]] = []
+    transfer = Pidf.transfer
+
+    def recording_transfer(self: Pidf, *args: float, feedforward: float = 0.0) -> None:
+        feedback = args[2]
+        carried.append((feedback, feedforward))
+        transfer(self, *args, feedforward=feedforward)
+
+    monkeypatch.setattr(Pidf, "transfer", recording_transfer)
+    runner = Runner(FakeStand(STAND), STAND, plan, fake_options())
+    assert runner.execute().status == "completed"
+    *_, (_, into_displacement), (force_n, into_force) = carried  # the first: the arming's
+    assert into_displacement == 0.0
+    expected_a = runner._motion_compensation().current_a(NUT_SPEED_M_S, force_n)
+    assert expected_a > 1e-3
+    assert into_force == pytest.approx(expected_a, rel=1e-6)
