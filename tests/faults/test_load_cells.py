@@ -8,13 +8,22 @@ cells, which carry the same load in series, are compared instead
 
 from __future__ import annotations
 
+import tomllib
 from pathlib import Path
 
 import pytest
+import tomli_w
 
 from experiments.logdata import LogData
+from rig.cli import main
+from rig.config import load_stand
 from rig.planning import RunRequest
+from rig.runner import Runner, RunOptions
+from rig.sequence import Plan, hold
 from rig.session import exit_status, run
+from tests.runtime.fake_stand import FakeStand
+
+STAND_PATH = Path(__file__).resolve().parents[2] / "configs" / "stand.toml"
 
 FAULT_TIME_S = 6.5
 #: Fault to trip: the stuck cell's reading parts from the true load as the strokes swing it.
@@ -41,3 +50,27 @@ def test_a_stuck_load_cell_trips_on_the_disagreement_before_the_load_runs_away(
     with LogData(result.log) as log:
         _, true_load_lbf = log.series(other, FAULT_TIME_S, trip.t_s)
     assert true_load_lbf.min() > 25_000 and true_load_lbf.max() < 40_000, "caught in time"
+
+
+def test_a_stand_config_without_the_table_is_valid_and_compares_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    data = tomllib.loads(STAND_PATH.read_text())
+    del data["safety"]["errors"]["load_cells"]
+    drive = data["devices"]["drive"]
+    drive["eds"] = str(STAND_PATH.parent / drive["eds"])
+    config = tmp_path / "stand.toml"
+    config.write_bytes(tomli_w.dumps(data).encode())
+    assert main(["check-config", str(config)]) == 0
+    capsys.readouterr()
+    stand = load_stand(config)
+    plan = Plan("hold", (hold("hold", "large", "force", 0.0, 0.1),))
+    options = RunOptions(
+        backend="sim",
+        scan_rate_hz=2000.0,
+        control_rate_hz=1000.0,
+        can_cycle_rate_hz=1000.0,
+        late_tick_threshold=50,
+        yes=True,
+    )
+    assert Runner(FakeStand(stand), stand, plan, options)._load_cell_error is None
