@@ -502,11 +502,15 @@ def _valve_flows(
     rising = force_n * rate_n_per_s >= 0
     supply_pa = hydraulics.pump.relief_pressure_pa
     drop_pa = np.where(rising, supply_pa - load_pa, supply_pa + load_pa)
-    valve = hydraulics.servo_valve
-    capacity_m3_s = valve.rated_flow_m3_s * np.sqrt(
+    return demand_m3_s, valve_capacity_m3_s(drop_pa, stand)
+
+
+def valve_capacity_m3_s(drop_pa: np.ndarray, stand: StandConfig) -> np.ndarray:
+    """What the servo valve passes fully open across a total drop: Q_r sqrt(dp / dp_r)."""
+    valve = stand.hydraulics.servo_valve
+    return valve.rated_flow_m3_s * np.sqrt(
         np.clip(drop_pa, 0.0, None) / valve.rated_pressure_drop_pa
     )
-    return demand_m3_s, capacity_m3_s
 
 
 def _check_force_flow(
@@ -586,10 +590,7 @@ def motion_flow(
     supply_pa = stand.hydraulics.pump.relief_pressure_pa
     load_pa = np.abs(force_n) / area_m2
     drop_pa = np.where(force_n * speed_m_s > 0, supply_pa - load_pa, supply_pa + load_pa)
-    valve = stand.hydraulics.servo_valve
-    capacity_m3_s = valve.rated_flow_m3_s * np.sqrt(
-        np.clip(drop_pa, 0.0, None) / valve.rated_pressure_drop_pa
-    )
+    capacity_m3_s = valve_capacity_m3_s(drop_pa, stand)
     return MotionFlow(force_n, speed_m_s, demand_m3_s, capacity_m3_s, drop_pa)
 
 

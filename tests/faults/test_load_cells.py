@@ -18,10 +18,10 @@ from experiments.logdata import LogData
 from rig.cli import main
 from rig.config import load_stand
 from rig.planning import RunRequest
-from rig.runner import Runner, RunOptions
+from rig.runner import Runner
 from rig.sequence import Plan, hold
 from rig.session import exit_status, run
-from tests.runtime.fake_stand import FakeStand
+from tests.runtime.fake_stand import FakeStand, sim_run_options
 
 STAND_PATH = Path(__file__).resolve().parents[2] / "configs" / "stand.toml"
 
@@ -65,12 +65,4 @@ def test_a_stand_config_without_the_table_is_valid_and_compares_nothing(
     capsys.readouterr()
     stand = load_stand(config)
     plan = Plan("hold", (hold("hold", "large", "force", 0.0, 0.1),))
-    options = RunOptions(
-        backend="sim",
-        scan_rate_hz=2000.0,
-        control_rate_hz=1000.0,
-        can_cycle_rate_hz=1000.0,
-        late_tick_threshold=50,
-        yes=True,
-    )
-    assert Runner(FakeStand(stand), stand, plan, options)._load_cell_error is None
+    assert Runner(FakeStand(stand), stand, plan, sim_run_options())._load_cell_error is None

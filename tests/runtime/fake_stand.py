@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rig.config import StandConfig
+from rig.runner import RunOptions
 from rig.safety import InterlockInputs
 from rig.stand import (
     AnalogBlock,
@@ -275,3 +276,17 @@ class FakeStand:
 
     def close(self) -> None:
         pass
+
+
+def sim_run_options(**overrides: object) -> RunOptions:
+    """Run options for a runner over the fake: 1 kHz control and CAN, 2 kHz scan, gates answered."""
+    base: dict[str, object] = {
+        "backend": "sim",
+        "scan_rate_hz": 2000.0,
+        "control_rate_hz": 1000.0,
+        "can_cycle_rate_hz": 1000.0,
+        "late_tick_threshold": 50,
+        "yes": True,
+    }
+    base.update(overrides)
+    return RunOptions(**base)  # type: ignore[arg-type]

@@ -22,11 +22,11 @@ from experiments.logdata import LogData
 from rig.cli import main
 from rig.config import StandConfig, load_stand
 from rig.control import Pidf
-from rig.runner import Runner, RunOptions
+from rig.runner import Runner
 from rig.safety import RunState
 from rig.sequence import HydraulicCommand, MotorCommand, Plan, hold, profile, ramp
 from rig.waveforms import Hold
-from tests.runtime.fake_stand import FakeStand
+from tests.runtime.fake_stand import FakeStand, sim_run_options
 
 STAND_PATH = Path(__file__).resolve().parents[2] / "configs" / "stand.toml"
 STAND = load_stand(STAND_PATH)
@@ -94,19 +94,8 @@ def valve_currents_a(stand: StandConfig, torque_limit_nm: float | None) -> list[
         ),
     )
     fake = FakeStand(stand)
-    assert Runner(fake, stand, plan, fake_options()).execute().status == "completed"
+    assert Runner(fake, stand, plan, sim_run_options()).execute().status == "completed"
     return fake.valve_history
-
-
-def fake_options() -> RunOptions:
-    return RunOptions(
-        backend="sim",
-        scan_rate_hz=2000.0,
-        control_rate_hz=1000.0,
-        can_cycle_rate_hz=1000.0,
-        late_tick_threshold=50,
-        yes=True,
-    )
 
 
 def test_the_motor_turning_the_screw_opens_the_valve_for_the_nut_s_motion() -> None:
@@ -130,7 +119,7 @@ def armed_runner(stand: StandConfig = STAND, coupled: bool = True) -> Runner:
     plan = Plan("compensation", (hold("hold", "large", "force", 20_000 * LBF_N, 1.0),))
     if not coupled:
         plan = replace(plan, motor_coupled=False)
-    runner = Runner(FakeStand(stand), stand, plan, fake_options())
+    runner = Runner(FakeStand(stand), stand, plan, sim_run_options())
     runner._hydraulic.cylinder, runner._hydraulic.mode = "large", "force"
     runner._motor.enabled = True
     runner._motor.mode = "velocity"
@@ -220,7 +209,7 @@ def test_a_force_loop_taking_over_while_the_nut_moves_carries_the_compensation(
         transfer(self, *args, feedforward=feedforward)
 
     monkeypatch.setattr(Pidf, "transfer", recording_transfer)
-    runner = Runner(FakeStand(STAND), STAND, plan, fake_options())
+    runner = Runner(FakeStand(STAND), STAND, plan, sim_run_options())
     assert runner.execute().status == "completed"
     *_, (_, into_displacement), (force_n, into_force) = carried  # the first: the arming's
     assert into_displacement == 0.0

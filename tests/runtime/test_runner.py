@@ -33,7 +33,7 @@ from rig.sequence import (
 from rig.stand import AnalogBlock, DeviceSilentError, DriveReading, ShuntResult
 from rig.waveforms import Hold, Ramp, Sine
 from rig.waveforms import Sequence as WaveformSequence
-from tests.runtime.fake_stand import FakeStand
+from tests.runtime.fake_stand import FakeStand, sim_run_options
 
 STAND_PATH = Path(__file__).resolve().parents[2] / "configs" / "stand.toml"
 STAND = load_stand(STAND_PATH)
@@ -41,16 +41,7 @@ LBF = 4.4482216152605
 
 
 def options(**overrides: object) -> RunOptions:
-    base: dict[str, object] = {
-        "backend": "sim",
-        "scan_rate_hz": 2000.0,
-        "control_rate_hz": 1000.0,
-        "can_cycle_rate_hz": 1000.0,
-        "late_tick_threshold": 50,
-        "yes": True,
-    }
-    base.update(overrides)
-    return RunOptions(**base)  # type: ignore[arg-type]
+    return sim_run_options(**overrides)
 
 
 def ramp_hold_plan(level_lbf: float = 20_000.0) -> Plan:
