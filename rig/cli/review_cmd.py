@@ -243,19 +243,25 @@ def _print_show(shown: dict[str, Any]) -> None:
             event["message"],
         )
     output.print(events)
+    armed_s = shown["armed_s"]
     for kind in ("channels", "control", "health"):
         if not shown[kind]:
             continue
-        # the whole run: pre-flight's shunt readings too, which the per-step tables keep apart
-        table = Table(title=f"{kind}, whole run (pre-flight included)")
+        # pre-flight left out: a shunt check reads far more load than the run applied
+        if armed_s is None:
+            title = f"{kind}, whole run (never armed)"
+        else:
+            title = f"{kind} from arming at {armed_s:.3f} s (pre-flight left out; all in --json)"
+        table = Table(title=title)
         columns = ("name", "units", "rate [Hz]", "samples", "NaN", "min", "max", "mean", "rms")
         for column in columns:
             table.add_column(column, justify="left" if column == "name" else "right", no_wrap=True)
-        for name, stats in shown[kind].items():
+        for name, series in shown[kind].items():
+            stats = series["from_arming"] or series
             table.add_row(
                 name,
-                stats["units"],
-                f"{stats['rate_hz']:g}",
+                series["units"],
+                f"{series['rate_hz']:g}",
                 str(stats["samples"]),
                 str(stats["nan_samples"] or ""),  # samples not measured (a drive not read)
                 *(_number(stats[key]) for key in ("min", "max", "mean", "rms")),

@@ -16,14 +16,16 @@ def show_log(path: str | Path) -> dict[str, Any]:
 
     `channels` is keyed by channel name (the `/channels` series); control and
     health series are under `control` and `health`. Each has whole-run
-    statistics and, under `per_step`, the same per step.
+    statistics, the same `from_arming` (pre-flight left out: a shunt check
+    reads far more than the run applied) and, under `per_step`, per step.
     """
     with open_log(path) as log, reading(path):
         steps = log.steps()
         end_s = log.duration_s
+        armed_s = arming_time_s(steps)
         series_stats: dict[str, dict[str, Any]] = {kind: {} for kind in layout.SERIES_GROUPS}
         for info in log.series.values():
-            series_stats[info.kind][info.name] = _series_summary(log, info, steps, end_s)
+            series_stats[info.kind][info.name] = _series_summary(log, info, steps, end_s, armed_s)
         # In time order; events of one time keep the order they were logged in.
         events = sorted(log.events(), key=lambda event: event["t_s"])
         sources = log.cycle_sources()
@@ -36,6 +38,7 @@ def show_log(path: str | Path) -> dict[str, Any]:
             "metadata": log.attrs,
             "parameters": log.parameters(),
             "duration_s": end_s,
+            "armed_s": armed_s,
             "trips": sum(1 for event in events if event["severity"] == "trip"),
             "steps": steps,
             "events": events,
@@ -57,11 +60,28 @@ def show_log(path: str | Path) -> dict[str, Any]:
         }
 
 
+def arming_time_s(steps: list[dict[str, Any]]) -> float | None:
+    """When the plan's first step began: the stand armed, pre-flight done; None if it never did.
+
+    Pre-flight's steps (auto-zero, shunt calibration) have negative indices.
+    """
+    starts = [step["t_start_s"] for step in steps if step["index"] >= 0]
+    return min(starts) if starts else None
+
+
 def _series_summary(
-    log: RunLog, info: SeriesInfo, steps: list[dict[str, Any]], end_s: float
+    log: RunLog,
+    info: SeriesInfo,
+    steps: list[dict[str, Any]],
+    end_s: float,
+    armed_s: float | None,
 ) -> dict[str, Any]:
-    """Units, rate, whole-run statistics and per-step statistics of one series."""
+    """Units, rate, and statistics of one series: whole run, from arming on, per step."""
     whole: RangeStats = range_stats(log, info, 0, info.n_samples)
+    from_arming = None
+    if armed_s is not None:
+        armed = range_stats(log, info, info.index_at(armed_s), info.n_samples)
+        from_arming = {"t_start_s": armed_s, **armed.as_dict()}
     per_step = []
     for step in steps:
         t_end_s = step["t_end_s"] if step["t_end_s"] is not None else end_s
@@ -72,6 +92,7 @@ def _series_summary(
         "rate_hz": info.rate_hz,
         "t0_s": info.t0_s,
         **whole.as_dict(),
+        "from_arming": from_arming,
         "per_step": per_step,
     }
 

@@ -644,6 +644,65 @@ def test_nan_samples_are_counted_and_left_out_of_the_statistics(tmp_path: Path) 
     }
 
 
+def _shunted_run(path: Path) -> np.ndarray:
+    """A log whose pre-flight shunt check reads 74 kip before a plan that never passes 3 kip."""
+    group = ClockedGroup("channels", "channels", 1000.0, [ChannelSpec("thrust_rod", "lbf")])
+    values = np.full(3_000, 1_000.0, dtype=np.float32)
+    values[200:400] = 74_000.0  # the shunt switched in
+    values[1_500:2_500] = 3_000.0
+    with RunRecorder(path, synthetic_info("shunted"), [group]) as recorder:
+        recorder.step_started(-2, "shunt calibration", "set-device", 0.1)
+        recorder.step_finished(-2, 0.5, "completed")
+        recorder.step_started(0, "hold", "hold", 1.0)
+        recorder.step_finished(0, 2.9, "completed")
+        recorder.append("channels", values)
+        recorder.close("completed")
+    return values
+
+
+def test_show_leaves_pre_flight_out_of_the_statistics_from_arming(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    path = tmp_path / "shunted.h5"
+    values = _shunted_run(path).astype(np.float64)
+    status, out = _run_cli(["review", "show", str(path), "--json"], capsys)
+    assert status == 0
+    shown = json.loads(out)
+    assert shown["armed_s"] == 1.0
+    thrust = shown["channels"]["thrust_rod"]
+    assert thrust["max"] == 74_000.0  # the whole run keeps the shunt's reading
+    armed = thrust["from_arming"]
+    assert armed["t_start_s"] == 1.0 and armed["samples"] == 2_000
+    assert armed["min"] == 1_000.0 and armed["max"] == 3_000.0
+    assert armed["mean"] == pytest.approx(values[1_000:].mean())
+    assert main(["review", "show", str(path)]) == 0
+    text = capsys.readouterr().out
+    assert "channels from arming at 1.000 s (pre-flight left out" in text
+    row = next(line for line in text.splitlines() if line.startswith("│ thrust_rod"))
+    assert [cell.strip() for cell in row.split("│")[4:8]] == ["2000", "", "1000", "3000"]
+
+
+def test_show_of_a_run_that_never_armed_gives_the_whole_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    path = tmp_path / "unarmed.h5"
+    group = ClockedGroup("channels", "channels", 1000.0, [ChannelSpec("thrust_rod", "lbf")])
+    with RunRecorder(path, synthetic_info("unarmed"), [group]) as recorder:
+        recorder.step_started(-1, "auto-zero", "set-device", 0.0)
+        recorder.step_finished(-1, 0.2, "failed")
+        recorder.append("channels", np.arange(500, dtype=np.float32))
+        recorder.close("aborted")
+    status, out = _run_cli(["review", "show", str(path), "--json"], capsys)
+    shown = json.loads(out)
+    assert status == 0 and shown["armed_s"] is None
+    assert shown["channels"]["thrust_rod"]["from_arming"] is None
+    assert main(["review", "show", str(path)]) == 0
+    text = capsys.readouterr().out
+    assert "channels, whole run (never armed)" in text
+    row = next(line for line in text.splitlines() if line.startswith("│ thrust_rod"))
+    assert [cell.strip() for cell in row.split("│")[6:8]] == ["0", "499"]
+
+
 def test_the_text_report_counts_nan_samples_and_sums_up_the_cycles(
     runs_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:
@@ -659,7 +718,7 @@ def test_the_text_report_counts_nan_samples_and_sums_up_the_cycles(
     assert main(["review", "show", str(runs_dir / "trip.h5")]) == 0
     shown = capsys.readouterr().out
     assert "cycles" in shown and "highest peak" in shown
-    assert "channels, whole run (pre-flight included)" in shown  # a shunt's reading is in it
+    assert "channels from arming at 0.000 s" in shown  # no pre-flight in a synthetic run
     cycle_row = next(line for line in shown.splitlines() if "step_1_thrust_rod" in line)
     assert "channels/thrust_rod" in cycle_row and "lbf" in cycle_row  # what the peaks are of
     assert "parameters: duration = 1 s" in shown  # as the run was given them
