@@ -31,7 +31,7 @@ from experiments.common import (
     ExperimentDefinition,
     kip,
 )
-from experiments.transient_analysis import analyze, level_check
+from experiments.transient_analysis import analyze, level_check, oscillation_frequencies_hz
 from rig.config import StandConfig
 from rig.errors import RigInputError
 from rig.params import Parameter, ParameterSet
@@ -90,6 +90,16 @@ PARAMETERS = (
         unit="Hz",
         maximum=MAX_COMMAND_HZ,
         minimum=0.1,
+    ),
+    Parameter(
+        "oscillation_frequencies",
+        "quantity_list",
+        [],
+        "further frequencies each level oscillates at, besides `frequency`, rising",
+        unit="Hz",
+        maximum=MAX_COMMAND_HZ,
+        minimum=0.1,
+        empty_allowed=True,
     ),
     Parameter(
         "decay_time", "quantity", "0.25 s", "e-folding time of the ringing", unit="s", minimum=0.01
@@ -202,7 +212,13 @@ def _hold_motor(duration_s: float, params: ParameterSet) -> MotorCommand:
 
 
 def _load_step(
-    name: str, kind: StepKind, waveform: Any, level: str, params: ParameterSet, parameter: str
+    name: str,
+    kind: StepKind,
+    waveform: Any,
+    level: str,
+    params: ParameterSet,
+    parameter: str,
+    cycle_frequency_hz: float | None = None,
 ) -> Step:
     return Step(
         name,
@@ -213,7 +229,7 @@ def _load_step(
         level=level,
         cycles_channel="thrust_rod" if kind is StepKind.CYCLE else None,
         limits=(StepLimit("screw jam", "torque_transmission", low=JAM_RATIO, action="interlock"),),
-        cycle_period_s=1.0 / params["frequency"] if kind is StepKind.CYCLE else None,
+        cycle_period_s=1.0 / cycle_frequency_hz if cycle_frequency_hz else None,
     )
 
 
@@ -276,15 +292,27 @@ def _level_steps(index: int, peak_n: float, params: ParameterSet, stand: StandCo
             Hold(0.0, 0.2),
         )
     )
-    oscillation = Sequence(
-        (
-            Sine(0.0, peak_n, params["frequency"], params["oscillation_cycles"]),
-            Hold(0.0, 0.3),
+    frequencies_hz = oscillation_frequencies_hz(params)
+    oscillations = [
+        _load_step(
+            f"{label} oscillation" + (f" {frequency_hz:g} Hz" if len(frequencies_hz) > 1 else ""),
+            StepKind.CYCLE,
+            Sequence(
+                (
+                    Sine(0.0, peak_n, frequency_hz, params["oscillation_cycles"]),
+                    Hold(0.0, 0.3),
+                )
+            ),
+            level,
+            params,
+            "levels",
+            cycle_frequency_hz=frequency_hz,
         )
-    )
+        for frequency_hz in frequencies_hz
+    ]
     return [
         _load_step(f"{label} static", StepKind.HOLD, static, level, params, "levels"),
-        _load_step(f"{label} oscillation", StepKind.CYCLE, oscillation, level, params, "levels"),
+        *oscillations,
         _load_step(
             f"{label} transient",
             StepKind.PROFILE,

@@ -33,6 +33,11 @@ from rig.sequence import CheckResult
 LOADED_RATIO = 0.95
 
 
+def oscillation_frequencies_hz(params: ParameterSet) -> list[float]:
+    """What each level oscillates at, rising: `frequency` and `oscillation_frequencies`."""
+    return sorted({params["frequency"], *params["oscillation_frequencies"]})
+
+
 def level_check(
     level: str, params: ParameterSet, lead_m: float, bearing_min_lbf: float
 ) -> Callable[[Any], CheckResult]:
@@ -187,11 +192,7 @@ def _level_result(
     )
     result["bearing_margin_lbf"] = result["spherical_bearing_min_lbf"] - bearing_min_lbf
     result["bearing_unloaded"] = bool(result["bearing_margin_lbf"] < 0)
-    oscillation = [row for row in loading if "oscillation" in str(row["name"])]
-    if oscillation:
-        result |= _impedance(
-            data, oscillation[0], params["frequency"], params["oscillation_cycles"]
-        )
+    result |= _impedances(data, loading, params)
     if check_rows and str(check_rows[-1]["outcome"]) == "passed":
         result["verdict"], result["reason"] = "pass", ""
     elif check_rows and check_rows[-1]["outcome"] not in ("passed", "running"):
@@ -206,6 +207,28 @@ def _level_result(
     return result
 
 
+def _impedances(
+    data: LogData, loading: list[dict[str, Any]], params: ParameterSet
+) -> dict[str, Any]:
+    """The impedance at each frequency the level oscillated at; flat keys at `frequency`.
+
+    The oscillation steps run in the rising order of `oscillation_frequencies_hz`;
+    a level cut short has the first few.
+    """
+    rows = [row for row in loading if " oscillation" in str(row["name"])]
+    by_frequency = []
+    for row, frequency_hz in zip(rows, oscillation_frequencies_hz(params), strict=False):
+        fitted = _impedance(data, row, frequency_hz, params["oscillation_cycles"])
+        if fitted:
+            by_frequency.append({"frequency_hz": frequency_hz, **fitted})
+    if not by_frequency:
+        return {}
+    at_frequency = [entry for entry in by_frequency if entry["frequency_hz"] == params["frequency"]]
+    flat = {key: value for key, value in (at_frequency or by_frequency)[0].items()}
+    del flat["frequency_hz"]
+    return {**flat, "impedance_by_frequency": by_frequency}
+
+
 def _impedance(
     data: LogData, row: dict[str, Any], frequency_hz: float, sine_cycles: int
 ) -> dict[str, Any]:
@@ -218,6 +241,7 @@ def _impedance(
     cycles_s = min(math.floor(plan_s * frequency_hz), sine_cycles) / frequency_hz
     t_force, force = data.plan_series("thrust_rod", t0, 0.0, cycles_s)
     t_position, position = data.plan_series("axial_position", t0, 0.0, cycles_s)
+    t_command, command = data.plan_series("force_command", t0, 0.0, cycles_s)
     if force.size < 10 or position.size < 10:
         return {}
     force_fit = sine_fit(t_force, force, frequency_hz)
@@ -225,8 +249,10 @@ def _impedance(
     stiffness = (
         force_fit.amplitude / position_fit.amplitude if position_fit.amplitude > 0 else math.inf
     )
+    commanded = sine_fit(t_command, command, frequency_hz).amplitude if command.size >= 10 else 0.0
     return {
         "oscillation_force_amplitude_lbf": force_fit.amplitude,
+        "oscillation_force_ratio": force_fit.amplitude / commanded if commanded > 0 else math.nan,
         "oscillation_nut_amplitude_in": position_fit.amplitude,
         "impedance_lbf_per_in": stiffness,
         "impedance_phase_deg": math.degrees(

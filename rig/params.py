@@ -29,6 +29,7 @@ class Parameter:
 
     `unit` is the SI unit the plan receives (quantities); `default` is text with
     a unit for quantities ("80 kip"), a list of such texts for quantity lists.
+    A quantity list may be empty only where `empty_allowed` says so.
     """
 
     name: str
@@ -39,6 +40,7 @@ class Parameter:
     minimum: float | None = None
     maximum: float | None = None
     choices: tuple[str, ...] = ()
+    empty_allowed: bool = False
 
     def convert(self, value: Any, origin: str) -> Any:
         """The SI value of `value`, or an input error naming the parameter and `origin`."""
@@ -57,7 +59,7 @@ class Parameter:
             return parse_quantity(self._text(value), self.unit)
         if self.kind == "quantity_list":
             items = _split_list(value)
-            if not items:
+            if not items and not self.empty_allowed:
                 raise ValueError("expected a non-empty list of quantities")
             return [parse_quantity(self._text(item), self.unit) for item in items]
         if self.kind == "integer":
@@ -87,11 +89,17 @@ class Parameter:
     def _text(self, value: Any) -> str:
         """A quantity's text; a bare number is refused with the unit it lacks shown."""
         if isinstance(value, bool) or not isinstance(value, str):
-            example = self.default[0] if isinstance(self.default, list | tuple) else self.default
             raise ValueError(
-                f"expected a quantity with its unit, as in {example!r}; got {_as_typed(value)}"
+                f"expected a quantity with its unit, as in {self._example()!r};"
+                f" got {_as_typed(value)}"
             )
         return value
+
+    def _example(self) -> str:
+        """A quantity as the default writes it: its first item, or `1` in the SI unit."""
+        if isinstance(self.default, list | tuple):
+            return str(self.default[0]) if self.default else f"1 {self.unit}"
+        return str(self.default)
 
     def _check_bounds(self, number: float, where: str) -> None:
         if self.minimum is not None and number < self.minimum:
@@ -107,8 +115,7 @@ class Parameter:
         """A value in the unit the parameter's default is written in ("0.01 in", not 0.000254)."""
         if self.kind not in ("quantity", "quantity_list"):
             return f"{number:g}"
-        default = self.default[0] if isinstance(self.default, list | tuple) else self.default
-        parts = str(default).split(maxsplit=1)
+        parts = self._example().split(maxsplit=1)
         unit = parts[1] if len(parts) == 2 else self.unit
         return f"{convert(number, self.unit, unit):.6g} {unit}".strip()
 

@@ -1182,9 +1182,9 @@ def transient_signals(
     }
 
 
-def transient_plan() -> tuple[ParameterSet, Plan]:
-    """The campaign with its default parameters."""
-    params = parameters(transient.EXPERIMENT)
+def transient_plan(overrides: tuple[str, ...] = ()) -> tuple[ParameterSet, Plan]:
+    """The campaign with its default parameters and `overrides`."""
+    params = parameters(transient.EXPERIMENT, overrides)
     return params, transient.EXPERIMENT.plan(params, stand())
 
 
@@ -1195,9 +1195,10 @@ def transient_log(
     events: list[Event],
     status: str,
     load_gain: float = 1.0,
+    overrides: tuple[str, ...] = (),
 ) -> Path:
-    """A campaign of the default plan whose step table is `spans`."""
-    params, plan = transient_plan()
+    """A campaign of the plan with `overrides` whose step table is `spans`."""
+    params, plan = transient_plan(overrides)
     signals = transient_signals(plan, spans, params["frequency"], backdrive_rev, load_gain)
     return write_log(
         tmp_path / f"transient_{status}.h5",
@@ -1287,6 +1288,7 @@ def test_transient_campaign_impedance_bearing_and_pass(tmp_path: Path) -> None:
         )
         assert level["impedance_lbf_per_in"] == pytest.approx(TRAIN_LBF_PER_IN, rel=0.01)
         assert level["impedance_phase_deg"] == pytest.approx(TRAIN_LAG_DEG, abs=0.5)
+        assert level["oscillation_force_ratio"] == pytest.approx(1.0, rel=0.01)
         # Tension half-cycles unload the spherical bearing: preload + F/2 reaches zero.
         assert level["spherical_bearing_min_lbf"] == pytest.approx(0.0, abs=1e-6)
         assert level["bearing_margin_lbf"] == pytest.approx(-20.0, abs=1e-6)
@@ -1300,6 +1302,39 @@ def test_transient_campaign_impedance_bearing_and_pass(tmp_path: Path) -> None:
     assert results["backdrove"] is True
     assert results["peak_rod_force_lbf"] == pytest.approx(100e3, abs=4 * 40.0 + 61.0)
     assert results["verdict"] == "pass"
+
+
+def test_transient_impedance_at_each_oscillation_frequency(tmp_path: Path) -> None:
+    frequencies = ("oscillation_frequencies=12 Hz, 2 Hz, 6 Hz",)  # 6 Hz is `frequency` already
+    params, plan = transient_plan(frequencies)
+    names = [step.name for step in plan.steps if step.level == "L2" and "oscillation" in step.name]
+    assert names == [f"L2 (25 kip) oscillation {f} Hz" for f in (2, 6, 12)], "rising, once each"
+    spans = lay_out(plan)
+    checks = [span.name for span in spans if span.name.endswith("check")]
+    events = check_events(spans, {name: f"{level_of(name)}: within limits" for name in checks})
+    log = transient_log(
+        tmp_path, spans, SMALL_BACKDRIVE_REV, events, "completed", 0.9, overrides=frequencies
+    )
+
+    results = transient.EXPERIMENT.analyze(log, params, stand())
+
+    levels = {level["level"]: level for level in results["levels"]}
+    for name, peak_lbf in (("L1", 10e3), ("L2", 25e3), ("L3", 50e3)):
+        entries = levels[name]["impedance_by_frequency"]
+        assert [entry["frequency_hz"] for entry in entries] == [2.0, 6.0, 12.0]
+        for entry in entries:
+            frequency_hz = entry["frequency_hz"]
+            # The train's give lags the force by a fixed 3.7 ms: a phase that grows with f.
+            assert entry["impedance_phase_deg"] == pytest.approx(
+                TRAIN_LAG_DEG * frequency_hz / 6.0, abs=0.5
+            )
+            assert entry["impedance_lbf_per_in"] == pytest.approx(TRAIN_LBF_PER_IN, rel=0.01)
+            assert entry["oscillation_force_amplitude_lbf"] == pytest.approx(
+                0.9 * peak_lbf, rel=0.01
+            )
+            assert entry["oscillation_force_ratio"] == pytest.approx(0.9, rel=0.01)
+        # the flat keys stay those at `frequency`, as with one frequency
+        assert levels[name]["impedance_phase_deg"] == entries[1]["impedance_phase_deg"]
 
 
 def test_transient_campaign_tripped_by_a_jammed_screw(tmp_path: Path) -> None:

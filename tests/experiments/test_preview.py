@@ -437,6 +437,7 @@ def test_a_load_the_motor_cannot_hold_is_refused_and_one_above_its_rating_warned
         ("passive_damping", "sweep_frequencies"),
         ("load_tracking", "frequency"),
         ("transient", "frequency"),
+        ("transient", "oscillation_frequencies"),
     ],
 )
 def test_a_frequency_past_what_the_loop_follows_is_refused_naming_it(

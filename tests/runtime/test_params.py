@@ -67,6 +67,19 @@ def test_bad_override_names_the_parameter(override: str, message: str) -> None:
         resolve(PARAMETERS, None, [override])
 
 
+def test_a_list_that_may_be_empty_is_empty_by_default_and_from_the_command_line() -> None:
+    extra = Parameter(
+        "extra", "quantity_list", [], "further frequencies", unit="Hz", empty_allowed=True
+    )
+    assert resolve([extra])["extra"] == []
+    assert resolve([extra], None, ["extra="])["extra"] == []
+    assert resolve([extra], None, ["extra=2 Hz, 12 Hz"])["extra"] == [2.0, 12.0]
+    with pytest.raises(RigInputError, match=r"as in '1 Hz'; got 3"):
+        resolve([extra], None, ["extra=[3]"])
+    with pytest.raises(RigInputError, match="expected a non-empty list"):
+        resolve(PARAMETERS, None, ["levels="])
+
+
 def test_a_parameter_set_twice_on_the_command_line_is_refused(tmp_path: Path) -> None:
     """`--set cycles=2 --set cycles=7` is a typo or a clash, not "the last one wins"."""
     with pytest.raises(RigInputError, match=r"--set cycles given twice \('2', then '7'\)"):
