@@ -103,13 +103,17 @@ class Cia402Params:
     drive's heartbeat (0x1017, 0 = off); `abort_connection_option` what the
     drive does when it loses the master (0x6007: 0 nothing, 1 fault, 2
     disable voltage, 3 quick stop; None leaves the drive's own setting);
+    `quick_stop_option` what it does once a quick stop has stopped the motor
+    (0x605A: 2 switch off, 6 hold at rest in QUICK STOP ACTIVE; None leaves
+    the drive's own);
     `controller_heartbeat_timeout_s` how long the drive may go without the
     heartbeat this controller sends as node `controller_node_id` before it
     reacts so (0x1016; 0 leaves the drive not watching, for a drive without
     the object).
     `encoder_increments_per_rev` (0x608F,
-    counts per motor revolution) and `max_torque_per_mille` (0x6072) are
-    written when given, otherwise the drive's values are used.
+    counts per motor revolution), `max_torque_per_mille` (0x6072) and
+    `quick_stop_deceleration_counts_s2` (0x6085) are written when given,
+    otherwise the drive's values are used.
     """
 
     eds_path: str | Path
@@ -118,11 +122,13 @@ class Cia402Params:
     response_timeout_s: float = 0.02
     heartbeat_period_s: float = 0.1
     abort_connection_option: int | None = 3
+    quick_stop_option: int | None = None
     controller_node_id: int = 127
     controller_heartbeat_timeout_s: float = 0.1
     sdo_timeout_s: float = 0.3
     encoder_increments_per_rev: int | None = None
     max_torque_per_mille: int | None = None
+    quick_stop_deceleration_counts_s2: int | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -289,11 +295,15 @@ class Cia402Driver:
         sdo[0x1017].raw = round(params.heartbeat_period_s * 1000)
         if params.abort_connection_option is not None:
             sdo[0x6007].raw = params.abort_connection_option
+        if params.quick_stop_option is not None:
+            sdo[0x605A].raw = params.quick_stop_option
         if params.encoder_increments_per_rev is not None:
             sdo[0x608F][1].raw = params.encoder_increments_per_rev
             sdo[0x608F][2].raw = 1
         if params.max_torque_per_mille is not None:
             sdo[0x6072].raw = params.max_torque_per_mille
+        if params.quick_stop_deceleration_counts_s2 is not None:
+            sdo[0x6085].raw = params.quick_stop_deceleration_counts_s2
         self._rated_torque_nm = sdo[0x6076].raw / 1000.0
         self._rated_current_a = sdo[0x6075].raw / 1000.0
         self._counts_per_rad = sdo[0x608F][1].raw / sdo[0x608F][2].raw / TWO_PI
@@ -442,7 +452,7 @@ class Cia402Driver:
         self._target_state = state
 
     def quick_stop(self) -> None:
-        """Quick stop: the drive ramps down at 0x6085 and (by its option code) disables."""
+        """Quick stop: the drive ramps down at 0x6085, then disables or holds (0x605A)."""
         self._target_state = "QUICK STOP ACTIVE"
 
     def fault_reset(self) -> None:

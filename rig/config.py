@@ -164,6 +164,9 @@ RotaryDamping = Annotated[
     float, BeforeValidator(_quantity("N*m*s/rad", "0.01 N*m*s/rad", "non-negative"))
 ]
 AngularSpeed = Annotated[float, BeforeValidator(_quantity("rad/s", "3000 rpm", "positive"))]
+AngularAcceleration = Annotated[
+    float, BeforeValidator(_quantity("rad/s^2", "2000 rev/s^2", "positive"))
+]
 Stiffness = Annotated[float, BeforeValidator(_quantity("N/m", "1650 lbf/in", "positive"))]
 LinearDamping = Annotated[float, BeforeValidator(_quantity("N*s/m", "20 lbf*s/in", "non-negative"))]
 Leakage = Annotated[
@@ -556,6 +559,9 @@ class Dda06Device(_Model):
 CONTROLLER_OK_LINE = "controller_ok"
 #: Abort connection option codes (0x6007) by the name the stand config gives them.
 LOST_MASTER_REACTIONS = {"none": 0, "fault": 1, "disable": 2, "quick-stop": 3}
+#: Quick stop option codes (0x605A) by the name the stand config gives them: after the ramp
+#: the drive switches off (2) or holds the motor at rest in QUICK STOP ACTIVE (6).
+QUICK_STOP_ENDS = {"disable": 2, "hold": 6}
 
 
 class Cia402Device(_Model):
@@ -567,7 +573,16 @@ class Cia402Device(_Model):
     stage may be on, the drive watches the heartbeat the controller sends as
     node `controller_node_id`, and reacts so when none comes for
     `lost_master_timeout_s` (0x1016); 0 s leaves it unwatched, for a drive
-    without the object.
+    without the object. `quick_stop_deceleration_rad_s2` (of the motor
+    shaft) is written to 0x6085 at start-up; without it the drive keeps its
+    own. A quick stop on an interlock stops the nut against a cylinder the
+    nulled valve has locked: the farther the nut runs on, the more load the
+    trapped oil takes. `quick_stop_end` is what the drive does once the
+    ramp has stopped the motor (0x605A): "hold" keeps it at rest under
+    power, so that the safe-state procedure can let a trapped load off
+    through the motor's torque before it switches the drive off; "disable"
+    switches off at once, and the load back-drives the screw; "keep" leaves
+    the drive's own setting (decision 0026).
     """
 
     kind: Literal["cia402"]
@@ -577,6 +592,10 @@ class Cia402Device(_Model):
     lost_master_reaction: Literal["quick-stop", "disable", "fault", "none", "keep"] = "quick-stop"
     lost_master_timeout_s: DurationNonNeg = Field(0.1, alias="lost_master_timeout")
     controller_node_id: int = Field(127, ge=1, le=127)
+    quick_stop_deceleration_rad_s2: AngularAcceleration | None = Field(
+        None, alias="quick_stop_deceleration"
+    )
+    quick_stop_end: Literal["hold", "disable", "keep"] = "keep"
 
 
 class ConditionerDevice(_Model):
@@ -1494,6 +1513,31 @@ def _check_devices(config: StandConfig, add: Callable[[str, str], None], with_fi
                     f"the controller needs a node ID of its own, not the drive's {device.node_id}",
                 )
             _check_lost_master_timeout(config, name, device, add)
+            _check_quick_stop(config, name, device, add)
+
+
+def _check_quick_stop(
+    config: StandConfig, name: str, device: Cia402Device, add: Callable[[str, str], None]
+) -> None:
+    """No faster than the motor's peak torque stops the rotor and the screw with nothing on it.
+
+    Past that the drive runs at its torque limit whatever 0x6085 says, and
+    the setting would promise a stop the motor cannot make.
+    """
+    wanted = device.quick_stop_deceleration_rad_s2
+    if wanted is None:
+        return
+    gear = config.gear.ratio
+    inertia_kg_m2 = config.motor.inertia_kg_m2 + config.screw.inertia_kg_m2 / gear**2
+    peak_nm = config.motor.torque_constant_nm_per_a * config.motor.peak_current_a
+    reachable = peak_nm / inertia_kg_m2
+    if wanted > reachable:
+        add(
+            f"devices.{name}.quick_stop_deceleration",
+            f"{wanted / (2 * math.pi):.5g} rev/s^2 is more than the motor's"
+            f" {peak_nm:.4g} N*m peak gives the rotor and the screw"
+            f" ({reachable / (2 * math.pi):.5g} rev/s^2 of the motor shaft)",
+        )
 
 
 def _check_lost_master_timeout(

@@ -30,7 +30,7 @@ from typing import Any, Protocol, TypeVar, cast
 
 import numpy as np
 
-from rig.config import CONTROLLER_OK_LINE, StandConfig, whole_scans_rate_hz
+from rig.config import CONTROLLER_OK_LINE, Cia402Device, StandConfig, whole_scans_rate_hz
 from rig.control import MotionCompensation, Pidf, PidfGains, RateLimiter
 from rig.safety import (
     ACTION_RANK,
@@ -89,6 +89,12 @@ CLOCK_TOLERANCE_S = 1e-9
 DRIVE_STOPPING_STATES = ("FAULT REACTION ACTIVE", "QUICK STOP ACTIVE")
 #: Force within which an unload counts as finished, as a fraction of the frame rating.
 UNLOADED_FRACTION = 0.005
+#: CAN cycles in which a drive shows it took a quick stop: sent, applied at SYNC, reported.
+QUICK_STOP_SEEN_CYCLES = 3
+#: Axial load a stopped screw may hold when its drive lets go: its ring is harmless.
+LET_OFF_MIN_N = 1_000 * conversion_factor("lbf", "N")
+#: Shortest let-off of a held load: several periods of the nut's ring on the trapped oil.
+LET_OFF_MIN_S = 0.1
 
 
 class Sink(Protocol):
@@ -328,6 +334,11 @@ class Runner:
         )
         self._preload_lbf = stand.bearings.locknut_preload_n / conversion_factor("lbf", "N")
         self._lead_per_rad_m = stand.screw.lead_m / (2 * math.pi)
+        #: The drive ends a quick stop at rest under power (0x605A = 6), not switched off.
+        self._quick_stop_holds = any(
+            isinstance(device, Cia402Device) and device.quick_stop_end == "hold"
+            for device in stand.devices.values()
+        )
         self.derived = [
             DerivedSignal(SPHERICAL_BEARING, "lbf", self._spherical_bearing),
             *plan.derived,
@@ -2076,18 +2087,66 @@ class Runner:
 
         def quick_stop() -> None:
             self.io.drive.quick_stop()
-            for _ in self._within_safe_state_time():
+            for tick in self._within_safe_state_time():
                 self._safing_tick(control=False)
                 if self._blind:
                     self._read_stopping_drive()
                     self.io.drive.send(self._motor.target)
-                if abs(self._drive.screw_speed_rev_s) < STOPPED_SPEED_REV_S:
+                # a motor already at rest is stopped once the drive shows it took the stop
+                taken = (
+                    self._drive.state != "OPERATION ENABLED"
+                    or tick >= QUICK_STOP_SEEN_CYCLES * self._can_every
+                )
+                if abs(self._drive.screw_speed_rev_s) < STOPPED_SPEED_REV_S and taken:
+                    self._let_off_held_load()
                     break
 
         try:
             self._disabled_after(quick_stop)
         finally:
             self._motor.enabled = False  # however it ended, the tick no longer cycles the drive
+
+    def _let_off_held_load(self) -> None:
+        """Ramp a load the stopped screw holds down through the motor's torque, then let go.
+
+        A cylinder whose valve the procedure nulled keeps the load it had. A
+        drive switched off then lets that load back-drive the screw, and the
+        nut rings on the trapped oil through zero into the other direction
+        (-20 kip after a 25 kip hold on the simulated stand). A drive that
+        holds its quick stop (`quick_stop_end = "hold"`) is brought back to
+        torque mode at the torque it holds, which falls to zero at the
+        unload rate; the nut gives way as the oil relaxes (decision 0026).
+        """
+        if self._blind or not self._quick_stop_holds or self._drive.state != "QUICK STOP ACTIVE":
+            return  # a drive that switches itself off lets go by itself
+        holding_nm = self._drive.motor_torque_nm * self.stand.gear.ratio
+        load_n = abs(holding_nm) / (self._lead_per_rad_m * self.stand.screw.efficiency_backdriving)
+        if not math.isfinite(load_n) or load_n < LET_OFF_MIN_N:
+            return
+        ramp_s = max(LET_OFF_MIN_S, load_n / self.stand.safety.unload_rate_n_per_s)
+        reading = ""
+        if self._hydraulic.cylinder is not None:
+            force_lbf = self._feedback("force") / conversion_factor("lbf", "N")
+            reading = f" ({self.stand.feedback.force} reads {force_lbf:.0f} lbf)"
+        self._event(
+            "info",
+            "safing",
+            "drive",
+            f"the stopped motor holds {holding_nm:.0f} N*m against the locked cylinder{reading}:"
+            f" letting it off through the motor's torque over {ramp_s * 1e3:.0f} ms",
+        )
+        self._motor.mode, self._motor.target = "torque", holding_nm
+        self.io.drive.resume("torque")
+        start_s = self.stand_time_s
+        for _ in self._within_safe_state_time():
+            elapsed_s = self.stand_time_s - start_s
+            self._motor.target = holding_nm * max(0.0, 1.0 - elapsed_s / ramp_s)
+            self._safing_tick(control=False)
+            if elapsed_s >= ramp_s:
+                return
+        raise _SafingError(
+            f"the held load was not let off within {self.stand.safety.safe_state_timeout_s:g} s"
+        )
 
     def _disabled_after(self, stop: Callable[[], None]) -> None:
         """`stop` the drive, then disable it, even when the stop could not be followed.
@@ -2118,7 +2177,10 @@ class Runner:
                     continue
                 self._read_stopping_drive()
                 self._log_emergencies()
-                if self._drive.state not in DRIVE_STOPPING_STATES:
+                held = self._quick_stop_holds and self._drive.state == "QUICK STOP ACTIVE"
+                if self._drive.state not in DRIVE_STOPPING_STATES or (
+                    held and abs(self._drive.screw_speed_rev_s) < STOPPED_SPEED_REV_S
+                ):
                     return
                 self.io.drive.send(self._motor.target)
         finally:

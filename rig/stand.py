@@ -122,7 +122,13 @@ class DriveIO(Protocol):
         ...
 
     def quick_stop(self) -> None:
-        """Quick stop: decelerate at the quick-stop rate and hold."""
+        """Quick stop: decelerate at the quick-stop rate, then hold at rest or switch off."""
+
+    def resume(self, mode: MotorMode) -> None:
+        """From a quick stop held at rest back to operation enabled in `mode`.
+
+        Taken through the cyclic exchange: the next cycles carry it.
+        """
 
     def disable(self) -> None:
         """Power stage off."""

@@ -9,6 +9,7 @@ from drivers.dda06 import Dda06Params
 from drivers.drive402 import Cia402Params
 from rig.config import (
     LOST_MASTER_REACTIONS,
+    QUICK_STOP_ENDS,
     Cia402Device,
     Das16Device,
     Dda06Device,
@@ -65,6 +66,7 @@ def cia402(stand: StandConfig) -> tuple[str, Cia402Device, Cia402Params]:
         (name, d) for name, d in stand.devices.items() if isinstance(d, Cia402Device)
     )
     counts_per_motor_rev = stand.encoder.counts_per_screw_rev / stand.gear.ratio
+    quick_stop = device.quick_stop_deceleration_rad_s2
     rated = stand.motor.rated_torque_nm
     peak = stand.motor.torque_constant_nm_per_a * stand.motor.peak_current_a
     params = Cia402Params(
@@ -75,8 +77,12 @@ def cia402(stand: StandConfig) -> tuple[str, Cia402Device, Cia402Params]:
         encoder_increments_per_rev=round(counts_per_motor_rev),
         max_torque_per_mille=math.floor(1000 * peak / rated),
         abort_connection_option=LOST_MASTER_REACTIONS.get(device.lost_master_reaction),
+        quick_stop_option=QUICK_STOP_ENDS.get(device.quick_stop_end),
         controller_node_id=device.controller_node_id,
         controller_heartbeat_timeout_s=device.lost_master_timeout_s,
+        quick_stop_deceleration_counts_s2=None
+        if quick_stop is None
+        else round(quick_stop * counts_per_motor_rev / (2 * math.pi)),
     )
     return name, device, params
 

@@ -156,6 +156,10 @@ class DriveAdapter:
     def quick_stop(self) -> None:
         self.driver.quick_stop()
 
+    def resume(self, mode: MotorMode) -> None:
+        self.set_mode(mode)
+        self.driver.request_state("OPERATION ENABLED")
+
     def disable(self) -> None:
         """Power stage off: through the cyclic exchange, or over SDO where that fails.
 

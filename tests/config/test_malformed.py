@@ -245,6 +245,27 @@ CASES: list[tuple[str, Mutation, str]] = [
         "safety.controller_watchdog_timeout: expected at least two control ticks (2 ms)",
     ),
     (
+        "quick-stop-beyond-the-motor",
+        _set("devices.drive.quick_stop_deceleration", "6000 rev/s^2"),
+        "devices.drive.quick_stop_deceleration: 6000 rev/s^2 is more than the motor's 750 N*m"
+        " peak gives the rotor and the screw (4872.1 rev/s^2 of the motor shaft)",
+    ),
+    (
+        "quick-stop-deceleration-not-an-acceleration",
+        _set("devices.drive.quick_stop_deceleration", "2000 rpm"),
+        "devices.drive.quick_stop_deceleration",
+    ),
+    (
+        "quick-stop-deceleration-zero",
+        _set("devices.drive.quick_stop_deceleration", "0 rev/s^2"),
+        "devices.drive.quick_stop_deceleration",
+    ),
+    (
+        "quick-stop-end-unknown",
+        _set("devices.drive.quick_stop_end", "coast"),
+        "devices.drive.quick_stop_end",
+    ),
+    (
         "lost-master-timeout-negative",
         _set("devices.drive.lost_master_timeout", "-5 ms"),
         "devices.drive.lost_master_timeout",

@@ -14,6 +14,7 @@ from rig.backends.common import cia402
 from rig.cli import main
 from rig.config import StandConfig, load_stand
 from rig.units import QuantityError, parse_quantity
+from tests.stand_files import stand_with_line
 
 STAND = Path(__file__).resolve().parents[2] / "configs" / "stand.toml"
 LBF_N = 4.4482216152605
@@ -101,12 +102,7 @@ def test_parse_quantity_rejects(text: str) -> None:
 
 def _drive_params(tmp_path: Path, line: str, replacement: str) -> Cia402Params:
     """The drive's parameters from the stand config with one line of it replaced."""
-    text = STAND.read_text()
-    assert line in text
-    config = tmp_path / "stand.toml"
-    config.write_text(text.replace(line, replacement))
-    (tmp_path / "eds").symlink_to(STAND.parent / "eds")
-    _, _, params = cia402(load_stand(config))
+    _, _, params = cia402(load_stand(stand_with_line(tmp_path, line, replacement)))
     return params
 
 
@@ -120,6 +116,23 @@ def test_the_drive_s_lost_master_reaction_becomes_its_abort_connection_option(
     line = 'lost_master_reaction = "quick-stop"'
     params = _drive_params(tmp_path, line, f'lost_master_reaction = "{reaction}"')
     assert params.abort_connection_option == option
+
+
+@pytest.mark.parametrize(("end", "option"), [("hold", 6), ("disable", 2), ("keep", None)])
+def test_the_drive_s_quick_stop_end_becomes_its_quick_stop_option_code(
+    end: str, option: int | None, tmp_path: Path
+) -> None:
+    line = 'quick_stop_end = "hold"'
+    assert _drive_params(tmp_path, line, f'quick_stop_end = "{end}"').quick_stop_option == option
+
+
+def test_the_drive_s_quick_stop_deceleration_is_written_in_encoder_counts(tmp_path: Path) -> None:
+    """2000 rev/s^2 of the motor at 20,000 counts per motor turn (2500 lines, x4, 2:1)."""
+    line = 'quick_stop_deceleration = "2000 rev/s^2"'
+    params = _drive_params(tmp_path, line, line)
+    assert params.quick_stop_deceleration_counts_s2 == 2000 * 20_000
+    params = _drive_params(tmp_path / "not-set", line, "")
+    assert params.quick_stop_deceleration_counts_s2 is None, "the drive's own value is kept"
 
 
 @pytest.mark.parametrize(("timeout", "seconds"), [("100 ms", 0.1), ("0.25 s", 0.25), ("0 s", 0.0)])

@@ -45,6 +45,10 @@ class FakeDrive:
     speed_at_disable_rad_s: float | None = None
     #: The torque the motor reports, N*m screw side.
     torque_nm: float = 0.0
+    #: Whether a quick stop ends held at rest under power (0x605A = 6), not switched off.
+    holds_quick_stop: bool = False
+    #: (stand time, mode, target) of every target sent.
+    sent: list[tuple[float, str, float]] = field(default_factory=list)
     clock: list[float] = field(default_factory=lambda: [0.0])
 
     def start(self) -> None:
@@ -66,10 +70,13 @@ class FakeDrive:
             self.quick_stopping = True
             self.emergencies.append("EMCY 0x8130 heartbeat (error register 0x11)")
         state = "OPERATION ENABLED" if self.enabled else "SWITCH ON DISABLED"
+        if self.enabled and self.quick_stopping and self.holds_quick_stop:
+            state = "QUICK STOP ACTIVE"
         if fault:
             state = "FAULT"
         elif own_stop:
-            state = "QUICK STOP ACTIVE" if abs(self.speed_rad_s) > 0.01 else "SWITCH ON DISABLED"
+            stopping = abs(self.speed_rad_s) > 0.01 or (self.holds_quick_stop and self.enabled)
+            state = "QUICK STOP ACTIVE" if stopping else "SWITCH ON DISABLED"
         return DriveReading(
             state,
             fault,
@@ -84,6 +91,7 @@ class FakeDrive:
 
     def send(self, target: float) -> None:
         self.target = target
+        self.sent.append((self.clock[0], self.mode, target))
 
     def take_emergencies(self) -> tuple[str, ...]:
         taken = tuple(self.emergencies)
@@ -95,6 +103,9 @@ class FakeDrive:
 
     def quick_stop(self) -> None:
         self.quick_stopping = True
+
+    def resume(self, mode: str) -> None:
+        self.quick_stopping, self.mode = False, mode
 
     def disable(self) -> None:
         if self.silent_at_s is not None and self.clock[0] >= self.silent_at_s:
@@ -184,7 +195,8 @@ class FakeStand:
         self._index = {info.name: index for index, info in enumerate(self.analog)}
         self._to_lbf = conversion_factor("N", "lbf")
         self.clock = [0.0]
-        self.drive = FakeDrive(clock=self.clock)
+        holds = any(getattr(d, "quick_stop_end", None) == "hold" for d in stand.devices.values())
+        self.drive = FakeDrive(clock=self.clock, holds_quick_stop=holds)
         self.conditioners = FakeConditioners(self.clock)
         self.operator = FakeOperator()
         self.force_n = 0.0

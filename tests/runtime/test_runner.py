@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -12,9 +13,17 @@ from typing import Any
 import numpy as np
 import pytest
 
-from rig.config import load_stand, parse_stand
+from rig.config import StandConfig, load_stand, parse_stand
 from rig.record import LogShortOfRoomError
-from rig.runner import CONTROL_COLUMNS, HANDOFF_TICKS, Event, Runner, RunOptions, RunOutcome
+from rig.runner import (
+    CONTROL_COLUMNS,
+    HANDOFF_TICKS,
+    STOPPED_SPEED_REV_S,
+    Event,
+    Runner,
+    RunOptions,
+    RunOutcome,
+)
 from rig.safety import RunState, spherical_bearing_load
 from rig.sequence import (
     CheckResult,
@@ -829,11 +838,24 @@ def test_force_error_detector_catches_a_loop_that_cannot_follow() -> None:
     assert_safe(fake)
 
 
-def test_a_drive_that_stops_by_itself_trips_and_is_watched_to_rest_before_it_is_disabled() -> None:
-    fake = FakeStand(STAND)
+def with_quick_stop_end(end: str) -> StandConfig:
+    """The stand config with the drive's `quick_stop_end` set to `end`."""
+    drive = STAND.devices["drive"].model_copy(update={"quick_stop_end": end})
+    return STAND.model_copy(update={"devices": {**STAND.devices, "drive": drive}})
+
+
+@pytest.mark.parametrize("end", ["disable", "hold"])
+def test_a_drive_that_stops_by_itself_trips_and_is_watched_to_rest_before_it_is_disabled(
+    end: str,
+) -> None:
+    """Watched to the end of its own stop; one that holds at rest (0x605A = 6), to rest."""
+    holds = end == "hold"
+    stand = with_quick_stop_end(end)
+    fake = FakeStand(stand)
+    assert fake.drive.holds_quick_stop is holds
     fake.drive.own_stop_at_s = 1.0  # a quick stop of its own, as on a lost master
     spin = Step("spin", StepKind.HOLD, motor=MotorCommand("velocity", Hold(20.0, 3.0)))
-    outcome = Runner(fake, STAND, Plan("test", (spin,)), options()).execute()
+    outcome = Runner(fake, stand, Plan("test", (spin,)), options()).execute()
     assert outcome.status == "tripped"
     assert "left OPERATION ENABLED by itself: now QUICK STOP ACTIVE" in outcome.cause
     emcy = [event for event in outcome.events if event.kind == "emcy"]
@@ -842,8 +864,58 @@ def test_a_drive_that_stops_by_itself_trips_and_is_watched_to_rest_before_it_is_
     ]
     assert safe_event(outcome).severity == "info"
     assert fake.drive.speed_at_disable_rad_s is not None
-    assert abs(fake.drive.speed_at_disable_rad_s) <= 0.01  # its own stop ran to the end
+    at_rest_rad_s = 0.01 if not holds else STOPPED_SPEED_REV_S * 2 * math.pi
+    assert abs(fake.drive.speed_at_disable_rad_s) <= at_rest_rad_s  # its own stop ran to the end
     assert_safe(fake)
+
+
+#: Holding torque of the let-off tests, and the axial load it stands for when the load
+#: back-drives the 0.5 in lead at 0.78: F = 2*pi*T / (L*eta') = 126.9 kN (28.5 kip).
+HELD_NM = 200.0
+HELD_N = 2 * math.pi * HELD_NM / (0.5 * 0.0254 * 0.78)
+
+
+def held_then_estop(
+    holds_quick_stop: bool, torque_nm: float = HELD_NM
+) -> tuple[FakeStand, RunOutcome]:
+    """A motor holding `torque_nm` when the e-stop opens at 1 s; the stand left safe."""
+    fake = FakeStand(STAND)
+    fake.drive.torque_nm = torque_nm
+    fake.drive.holds_quick_stop = holds_quick_stop
+    fake.estop_open_at_s = 1.0
+    plan = Plan("test", (Step("hold", StepKind.HOLD, motor=MotorCommand("velocity", Hold(0, 3))),))
+    outcome = Runner(fake, STAND, plan, options()).execute()
+    assert outcome.status == "tripped"
+    assert_safe(fake)
+    return fake, outcome
+
+
+def test_a_held_quick_stop_lets_the_load_off_through_the_motor_at_the_unload_rate() -> None:
+    fake, outcome = held_then_estop(holds_quick_stop=True)
+    let_off = [(t, target) for t, mode, target in fake.drive.sent if mode == "torque"]
+    ramp_s = HELD_N / STAND.safety.unload_rate_n_per_s  # 126.9 kN at 200 kip/s: 143 ms
+    assert let_off[0][1] == pytest.approx(HELD_NM), "from the torque it held: no jolt"
+    assert let_off[-1][1] == 0.0
+    times, targets = np.array(let_off).T
+    falling = targets > 0
+    slope_nm_per_s = np.polyfit(times[falling], targets[falling], 1)[0]
+    assert slope_nm_per_s == pytest.approx(-HELD_NM / ramp_s, rel=0.02)
+    assert times[~falling][0] - times[0] == pytest.approx(ramp_s, abs=2e-3)
+    [event] = [e for e in outcome.events if "letting it off" in e.message]
+    assert f"holds {HELD_NM:.0f} N*m against the locked cylinder" in event.message
+    assert event.message.endswith(f"over {ramp_s * 1e3:.0f} ms")
+
+
+@pytest.mark.parametrize(
+    ("holds", "torque_nm"),
+    [(False, HELD_NM), (True, 6.0)],
+    ids=["drive-switched-itself-off", "less-than-1-kip-held"],
+)
+def test_no_let_off_without_a_held_stop_or_a_load_worth_it(holds: bool, torque_nm: float) -> None:
+    """6 N*m stands for 0.86 kip: its ring is harmless, and the drive is simply switched off."""
+    fake, outcome = held_then_estop(holds_quick_stop=holds, torque_nm=torque_nm)
+    assert not [mode for _, mode, _ in fake.drive.sent if mode == "torque"]
+    assert not [e for e in outcome.events if "letting it off" in e.message]
 
 
 @pytest.mark.parametrize(

@@ -152,6 +152,43 @@ def test_quick_stop_ramps_down_then_disables(stand: Stand) -> None:
         assert driver.cycle().state == "SWITCH ON DISABLED"
 
 
+def test_a_held_quick_stop_ramps_at_its_set_deceleration_holds_and_resumes_in_torque() -> None:
+    """0x6085 and 0x605A = 6 written at start-up: ramp at the rate asked, hold, then carry on."""
+    deceleration_rad_s2 = 500.0
+    stand = Stand(
+        quick_stop_deceleration_counts_s2=round(deceleration_rad_s2 * COUNTS_PER_RAD),
+        quick_stop_option=6,
+    )
+    try:
+        assert stand.twin.node.sdo[0x605A].raw == 6
+        assert stand.twin.node.sdo[0x6085].raw == round(deceleration_rad_s2 * COUNTS_PER_RAD)
+        driver = stand.driver
+        driver.set_mode(OperatingMode.CYCLIC_SYNCHRONOUS_VELOCITY)
+        driver.enable()
+        driver.set_velocity_rad_s(50.0)
+        driver.run_until(lambda f: f.speed_rad_s > 49.9, 2000)
+        driver.quick_stop()
+        driver.run_until(lambda f: f.state == "QUICK STOP ACTIVE", 3)
+        ramp = stand.motor.commands[-1]
+        assert ramp.mode is DriveMode.QUICK_STOP
+        assert ramp.quick_stop_deceleration_rad_s2 == pytest.approx(deceleration_rad_s2, rel=1e-6)
+        driver.run_until(lambda f: abs(f.speed_rad_s) < 0.5, 2000)
+        for _ in range(50):  # held at rest, the power stage on: option code 6
+            held = driver.cycle()
+            assert held.state == "QUICK STOP ACTIVE"
+        assert abs(held.speed_rad_s) < 0.5
+        driver.set_mode(OperatingMode.CYCLIC_SYNCHRONOUS_TORQUE)
+        driver.set_torque_nm(2.0)
+        driver.request_state("OPERATION ENABLED")
+        resumed = driver.run_until(lambda f: f.state == "OPERATION ENABLED", 3)
+        assert stand.twin.transitions[-1] == 16
+        assert resumed.mode == OperatingMode.CYCLIC_SYNCHRONOUS_TORQUE
+        assert stand.motor.commands[-1].mode is DriveMode.TORQUE
+        assert driver.disable().state == "SWITCH ON DISABLED"
+    finally:
+        stand.close()
+
+
 def test_a_drive_fault_sends_emcy_stops_the_motor_and_needs_a_reset(stand: Stand) -> None:
     driver = stand.driver
     driver.set_mode(OperatingMode.CYCLIC_SYNCHRONOUS_VELOCITY)
