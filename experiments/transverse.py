@@ -23,7 +23,7 @@ from experiments.common import (
     ExperimentDefinition,
     nut_to_screw_rad,
 )
-from experiments.transverse_analysis import analyze
+from experiments.transverse_analysis import analyze, stroke_timing
 from rig.config import StandConfig
 from rig.params import Parameter, ParameterSet
 from rig.preview import Violation
@@ -49,6 +49,14 @@ PARAMETERS = (
         "axial_load", "quantity", "30 kip", "axial load held by the 4¼ in cylinder", unit="N"
     ),
     Parameter("speed", "quantity", "6 in/s", "nut speed while stroking", unit="m/s", minimum=1e-4),
+    Parameter(
+        "acceleration",
+        "quantity",
+        "100 in/s^2",
+        "nut acceleration leaving and reaching each end of the section",
+        unit="m/s^2",
+        minimum=1e-3,
+    ),
     Parameter("cycles", "integer", 200, "round trips over the screw section", minimum=1),
     Parameter("stroke", "quantity", "8 in", "length of the screw section", unit="m", minimum=1e-3),
     Parameter(
@@ -60,18 +68,15 @@ PARAMETERS = (
 
 def build_plan(params: ParameterSet, stand: StandConfig) -> Plan:
     """Set the side load, load axially, stroke the nut, unload."""
-    speed = params["speed"]
-    stroke = params["stroke"]
-    travel_s = stroke / speed
-    dwell = max(params["dwell"], 1e-3)
-    period = 2 * (travel_s + dwell)
-    half = nut_to_screw_rad(stroke / 2, stand)
+    timing = stroke_timing(params)
+    half = nut_to_screw_rad(params["stroke"] / 2, stand)
     axial = params["axial_load"]
+    blend_s, period = timing.blend_s, timing.period_s
     motion = Sequence(
         (
-            Ramp(0.0, -half, travel_s / 2),
-            Trapezoid(-half, half, period, travel_s, params["cycles"]),
-            Ramp(-half, 0.0, travel_s / 2),
+            Ramp(0.0, -half, timing.half_travel_s, blend_s),
+            Trapezoid(-half, half, period, timing.travel_s, params["cycles"], blend_s),
+            Ramp(-half, 0.0, timing.half_travel_s, blend_s),
         )
     )
     duration = motion.duration_s
@@ -82,7 +87,7 @@ def build_plan(params: ParameterSet, stand: StandConfig) -> Plan:
         MotorCommand("position", motion, "speed", travel_parameter="stroke"),
         cycles_channel="transverse_deflection",
         cycle_period_s=period,
-        cycle_start_s=travel_s / 2,  # the strokes centre on the start: half a travel out first
+        cycle_start_s=timing.half_travel_s,  # the strokes centre on the start: half out first
     )
     steps = (
         set_device("side load", side_load_n=params["side_load"], parameter="side_load"),
@@ -96,7 +101,7 @@ def build_plan(params: ParameterSet, stand: StandConfig) -> Plan:
         "transverse",
         steps,
         scan_rate_hz=2000.0,
-        summary=f"{params['cycles']} round trips at {speed / IN_M:.3g} in/s",
+        summary=f"{params['cycles']} round trips at {params['speed'] / IN_M:.3g} in/s",
         preflight=preflight(zero=ZEROED_CHANNELS, shunt_check=BRIDGE_CHANNELS),
     )
 
@@ -111,6 +116,17 @@ def validate(params: ParameterSet, stand: StandConfig) -> list[Violation]:
     cycle_s = 2 * (params["stroke"] / params["speed"] + params["dwell"])
     if not math.isfinite(cycle_s):
         violations.append(Violation("speed", "speed and stroke give no finite cycle"))
+    speeding_up_m = params["speed"] ** 2 / params["acceleration"]  # up to speed and back down
+    if speeding_up_m > params["stroke"] / 2:
+        violations.append(
+            Violation(
+                "acceleration",
+                f"at {params['acceleration'] / IN_M:.4g} in/s^2 the nut needs"
+                f" {speeding_up_m / IN_M:.3g} in to reach {params['speed'] / IN_M:.3g} in/s and"
+                f" stop again, more than the half section ({params['stroke'] / 2 / IN_M:.3g} in)"
+                " it first moves",
+            )
+        )
     return violations
 
 

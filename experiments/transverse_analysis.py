@@ -11,6 +11,7 @@ than 2 % over the run.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +28,33 @@ WEAR_SIGNIFICANCE = 3.0
 WEAR_MIN_GROWTH = 0.02
 
 
+@dataclass(frozen=True)
+class StrokeTiming:
+    """When the plan's strokes happen: one rule for the plan and for its analysis."""
+
+    #: How long the nut takes to reach `speed` at `acceleration`, and to stop from it.
+    blend_s: float
+    #: One stroke over the section: the cruise, and the time lost speeding up and down.
+    travel_s: float
+    #: The move over half the section that centres the strokes on the start.
+    half_travel_s: float
+    #: One round trip, with a dwell at each end.
+    period_s: float
+
+
+def stroke_timing(params: ParameterSet) -> StrokeTiming:
+    """The strokes' timing from `speed`, `acceleration`, `stroke` and `dwell`.
+
+    The blend is at most what the half-section move leaves room for; the
+    experiment's checks refuse an acceleration that needs more.
+    """
+    speed, stroke = params["speed"], params["stroke"]
+    blend_s = min(speed / params["acceleration"], stroke / 2 / speed)
+    travel_s = stroke / speed + blend_s
+    period_s = 2 * (travel_s + max(params["dwell"], 1e-3))
+    return StrokeTiming(blend_s, travel_s, stroke / 2 / speed + blend_s, period_s)
+
+
 def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[str, Any]:
     """Results of a transverse run from its log."""
     radius_in = stand.torque_arm.radius_m / IN_M
@@ -39,10 +67,10 @@ def analyze(log_path: Path, params: ParameterSet, stand: StandConfig) -> dict[st
                 "cycles_planned": params["cycles"],
             }
         t0, t1 = data.span(stroking)
-        travel_s = params["stroke"] / params["speed"]
-        period_s = 2 * (travel_s + max(params["dwell"], 1e-3))
+        timing = stroke_timing(params)
+        period_s = timing.period_s
         # The plan centres the strokes on the start: half a travel out before the first cycle.
-        first_cycle_s = t0 + travel_s / 2
+        first_cycle_s = t0 + timing.half_travel_s
         # on the plan's clock, holds taken out: the strokes stood still while held
         t_arm, arm_1 = data.unheld(*data.series("torque_arm_1", t0, t1), since_s=t0)
         _, arm_2 = data.unheld(*data.series("torque_arm_2", t0, t1), since_s=t0)

@@ -74,6 +74,50 @@ def _clip_time(t_s: np.ndarray, duration_s: float) -> np.ndarray:
     return np.clip(np.asarray(t_s, dtype=float), 0.0, duration_s)
 
 
+def _check_blend(blend_s: float, edge_s: float, what: str) -> None:
+    if not 0 <= blend_s <= edge_s / 2:
+        raise RigInputError(
+            f"{what}'s blends ({blend_s:g} s) must fit in half its edge ({edge_s:g} s)"
+        )
+
+
+def _edge_progress(tau_s: float, edge_s: float, blend_s: float) -> float:
+    """How far (0 to 1) along an edge of `edge_s` the command is at `tau_s` into it.
+
+    With `blend_s` > 0 the edge starts and ends at rest: constant acceleration
+    for `blend_s`, the cruise, constant deceleration for `blend_s`, so the
+    speed never steps (a trapezoidal speed profile).
+    """
+    tau = min(max(tau_s, 0.0), edge_s)
+    if blend_s == 0:
+        return tau / edge_s
+    speed = 1.0 / (edge_s - blend_s)
+    if tau < blend_s:
+        return 0.5 * speed * tau * tau / blend_s
+    if tau > edge_s - blend_s:
+        left = edge_s - tau
+        return 1.0 - 0.5 * speed * left * left / blend_s
+    return speed * (tau - 0.5 * blend_s)
+
+
+def _edge_progress_array(tau_s: np.ndarray, edge_s: float, blend_s: float) -> np.ndarray:
+    """`_edge_progress` of many times at once."""
+    tau = np.clip(tau_s, 0.0, edge_s)
+    if blend_s == 0:
+        return tau / edge_s
+    speed = 1.0 / (edge_s - blend_s)
+    left = edge_s - tau
+    return np.where(
+        tau < blend_s,
+        0.5 * speed * tau * tau / blend_s,
+        np.where(
+            left < blend_s,
+            1.0 - 0.5 * speed * left * left / blend_s,
+            speed * (tau - 0.5 * blend_s),
+        ),
+    )
+
+
 @dataclass(frozen=True)
 class Hold:
     """A constant value for a time."""
@@ -103,15 +147,22 @@ class Hold:
 
 @dataclass(frozen=True)
 class Ramp:
-    """A straight line from `start` to `end` over `duration_s`."""
+    """A straight line from `start` to `end` over `duration_s`.
+
+    With `blend_s`, it leaves `start` and reaches `end` at rest, accelerating
+    and decelerating evenly over `blend_s` at either end (a move whose speed
+    never steps).
+    """
 
     start: float
     end: float
     duration_s: float
+    blend_s: float = 0.0
 
     def __post_init__(self) -> None:
         if not self.duration_s > 0:
             raise RigInputError(f"a ramp needs a positive duration, got {self.duration_s:g} s")
+        _check_blend(self.blend_s, self.duration_s, "a ramp")
 
     @classmethod
     def at_rate(cls, start: float, end: float, rate_per_s: float) -> Ramp:
@@ -121,17 +172,18 @@ class Ramp:
         return cls(start, end, max(abs(end - start) / rate_per_s, 1e-6))
 
     def value(self, t_s: np.ndarray) -> np.ndarray:
-        t = _clip_time(t_s, self.duration_s)
-        return self.start + (self.end - self.start) * t / self.duration_s
+        progress = _edge_progress_array(np.asarray(t_s, dtype=float), self.duration_s, self.blend_s)
+        return self.start + (self.end - self.start) * progress
 
     def sample(self, t_s: float) -> float:
-        return self.start + (self.end - self.start) * _clip(t_s, self.duration_s) / self.duration_s
+        progress = _edge_progress(t_s, self.duration_s, self.blend_s)
+        return self.start + (self.end - self.start) * progress
 
     def extremes(self) -> tuple[float, float]:
         return (min(self.start, self.end), max(self.start, self.end))
 
     def max_rate(self) -> float:
-        return abs(self.end - self.start) / self.duration_s
+        return abs(self.end - self.start) / (self.duration_s - self.blend_s)
 
 
 @dataclass(frozen=True)
@@ -360,7 +412,8 @@ class Trapezoid:
     """Cycles between `low` and `high` with linear edges of `rise_s` (a square wave as rise → 0).
 
     Each cycle: rise low→high, dwell at high, fall high→low, dwell at low.
-    Starts at `low`.
+    Starts at `low`. With `blend_s`, each edge starts and ends at rest, as a
+    blended `Ramp` does.
     """
 
     low: float
@@ -368,6 +421,7 @@ class Trapezoid:
     period_s: float
     rise_s: float
     cycles: int
+    blend_s: float = 0.0
 
     def __post_init__(self) -> None:
         if not (self.period_s > 0 and self.cycles > 0):
@@ -376,6 +430,7 @@ class Trapezoid:
             raise RigInputError(
                 f"a trapezoid's edges ({self.rise_s:g} s) must fit in half its period"
             )
+        _check_blend(self.blend_s, self.rise_s, "a trapezoid")
 
     @property
     def duration_s(self) -> float:
@@ -387,23 +442,23 @@ class Trapezoid:
         phase = np.where(t >= self.duration_s, self.period_s, phase)
         dwell = self.period_s / 2 - self.rise_s
         span = self.high - self.low
-        rising = np.clip(phase / self.rise_s, 0, 1)
-        falling = np.clip((phase - self.rise_s - dwell) / self.rise_s, 0, 1)
+        rising = _edge_progress_array(phase, self.rise_s, self.blend_s)
+        falling = _edge_progress_array(phase - self.rise_s - dwell, self.rise_s, self.blend_s)
         return self.low + span * (rising - falling)
 
     def sample(self, t_s: float) -> float:
         t = _clip(t_s, self.duration_s)
         phase = self.period_s if t >= self.duration_s else math.fmod(t, self.period_s)
         dwell = self.period_s / 2 - self.rise_s
-        rising = min(max(phase / self.rise_s, 0.0), 1.0)
-        falling = min(max((phase - self.rise_s - dwell) / self.rise_s, 0.0), 1.0)
+        rising = _edge_progress(phase, self.rise_s, self.blend_s)
+        falling = _edge_progress(phase - self.rise_s - dwell, self.rise_s, self.blend_s)
         return self.low + (self.high - self.low) * (rising - falling)
 
     def extremes(self) -> tuple[float, float]:
         return (min(self.low, self.high), max(self.low, self.high))
 
     def max_rate(self) -> float:
-        return abs(self.high - self.low) / self.rise_s
+        return abs(self.high - self.low) / (self.rise_s - self.blend_s)
 
 
 @dataclass(frozen=True)

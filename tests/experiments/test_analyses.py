@@ -493,6 +493,15 @@ class TransverseRun:
         return total / (out_s + back_s + rest_s)
 
 
+def stroke_travel_s(params: ParameterSet) -> float:
+    """One stroke: the section at `speed`, plus the v/a it loses speeding up and slowing down.
+
+    2 in at 6 in/s is 0.333 s; at 100 in/s^2 the nut takes 60 ms to reach
+    speed and 60 ms to stop, covering 0.18 in each time, 0.06 s more in all.
+    """
+    return params["stroke"] / params["speed"] + params["speed"] / params["acceleration"]
+
+
 def transverse_run(
     tmp_path: Path, worn: bool, hold: tuple[float, float] | None = None
 ) -> TransverseRun:
@@ -535,7 +544,7 @@ def transverse_run(
     stroking = span_of(spans, "stroking")
     motor = plan.steps[stroking.index].motor
     assert motor is not None
-    travel_s = params["stroke"] / params["speed"]
+    travel_s = stroke_travel_s(params)
     period_s = 2 * (travel_s + params["dwell"])
     # Whatever the plan does before its first whole cycle, it does as much after its last.
     first_cycle_s = (stroking.duration_s - params["cycles"] * period_s) / 2
@@ -625,10 +634,11 @@ def test_an_operator_s_hold_mid_stroke_leaves_the_cycles_and_the_wear_trend_as_t
 ) -> None:
     """Held 2.3 s in the fifth cycle: the cycles are counted on the plan's clock, hold taken out.
 
-    A cycle lasts 1.067 s (2 in out and back at 6 in/s, 0.2 s at each end), the
-    first starting 0.167 s into the step: 4.86 s is two fifths into the fifth.
+    A cycle lasts 1.187 s (2 in out and back at 6 in/s, 60 ms to reach speed
+    and 60 ms to stop each way, 0.2 s at each end), the first starting 0.227 s
+    into the step: 5.175 s is 0.2 s into the fifth cycle's outward stroke.
     """
-    run = transverse_run(tmp_path, worn=False, hold=(4.86, 2.3))
+    run = transverse_run(tmp_path, worn=False, hold=(5.175, 2.3))
     check_transverse_results(run, worn=False, whole_step=False)
 
 
@@ -650,7 +660,7 @@ def check_transverse_results(run: TransverseRun, worn: bool, whole_step: bool = 
     assert results["side_load_percent_of_axial"] == pytest.approx(100 / 30, rel=2e-3)
 
     # Each whole cycle: one travel out, one back, a dwell at each end.
-    travel_s = params["stroke"] / params["speed"]
+    travel_s = stroke_travel_s(params)
     cycle_torque = run.cycle_torque_in_lbf(travel_s, travel_s, 2 * params["dwell"])
     torque_rise = cycle_torque * run.torque_rate_per_s * run.period_s
     deflection_rise = run.deflection_in_per_s * run.period_s

@@ -90,6 +90,7 @@ def test_a_phase_target_outside_0_to_180_degrees_is_refused(
         ("transient", "levels=30 kip, 10 kip", "levels", "must rise"),
         ("transient", "levels=10 kip, 10 kip", "levels", "must rise"),
         ("transverse", "stroke=14 in", "stroke", "half the medium cylinder's"),
+        ("transverse", "acceleration=8 in/s^2", "acceleration", "needs 4.5 in to reach 6 in/s"),
         ("friction", "axial_loads=2 kip", "axial_loads", "at least two different loads"),
         ("transient", "holding_torque=0 N*m", "holding_torque", "no torque to hold the nut"),
         ("transient", "holding_torque=5000 N*m", "holding_torque", "exceeds the motor's peak"),

@@ -81,6 +81,46 @@ def test_trapezoid_levels_and_edges() -> None:
         Trapezoid(0, 1, period_s=1.0, rise_s=0.6, cycles=1)
 
 
+def test_a_blended_ramp_speeds_up_and_slows_down_evenly() -> None:
+    """0 to 1 in 1 s with 0.2 s blends: cruise 1/0.8 = 1.25 /s, 6.25 /s^2 at either end."""
+    move = Ramp(0.0, 1.0, 1.0, blend_s=0.2)
+    expected = {0.0: 0.0, 0.1: 0.03125, 0.2: 0.125, 0.5: 0.5, 0.8: 0.875, 0.9: 0.96875, 1.0: 1.0}
+    for t_s, value in expected.items():
+        assert at(move, t_s) == pytest.approx(value, abs=1e-12)
+    t = np.linspace(0.0, 1.0, 100_001)
+    values = move.value(t)
+    assert [move.sample(float(x)) for x in t[::997]] == pytest.approx(values[::997], abs=1e-12)
+    speed = np.diff(values) / np.diff(t)
+    assert speed.max() == pytest.approx(move.max_rate(), rel=1e-4) and move.max_rate() == 1.25
+    assert speed[0] == pytest.approx(0.0, abs=1e-3) and speed[-1] == pytest.approx(0.0, abs=1e-3)
+    acceleration = np.diff(speed) / np.diff(t[1:])
+    assert np.abs(acceleration).max() == pytest.approx(6.25, rel=1e-3), "no step in the speed"
+    with pytest.raises(RigInputError, match="blends"):
+        Ramp(0.0, 1.0, 1.0, blend_s=0.6)
+
+
+def test_a_blended_trapezoid_is_blended_ramps_with_dwells() -> None:
+    trapezoid = Trapezoid(-1.0, 1.0, period_s=3.0, rise_s=1.0, cycles=2, blend_s=0.2)
+    out = Ramp(-1.0, 1.0, 1.0, blend_s=0.2)
+    back = Ramp(1.0, -1.0, 1.0, blend_s=0.2)
+    for t_s in np.linspace(0.0, 6.0, 241):
+        phase = t_s % 3.0 if t_s < 6.0 else 3.0
+        if phase <= 1.0:
+            expected = out.sample(phase)
+        elif phase < 1.5:
+            expected = 1.0
+        elif phase <= 2.5:
+            expected = back.sample(phase - 1.5)
+        else:
+            expected = -1.0
+        assert at(trapezoid, float(t_s)) == pytest.approx(expected, abs=1e-12)
+    t = np.linspace(0.0, 6.0, 6001)
+    assert trapezoid.value(t) == pytest.approx([trapezoid.sample(float(x)) for x in t], abs=1e-12)
+    assert trapezoid.max_rate() == pytest.approx(2.0 / 0.8)
+    with pytest.raises(RigInputError, match="blends"):
+        Trapezoid(0.0, 1.0, period_s=3.0, rise_s=1.0, cycles=1, blend_s=0.7)
+
+
 def test_sequence_joins_parts() -> None:
     plan = Sequence((Ramp(0, 10, 1.0), Hold(10, 2.0), Ramp(10, 0, 1.0)))
     assert plan.duration_s == pytest.approx(4.0)
