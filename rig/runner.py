@@ -91,8 +91,10 @@ DRIVE_STOPPING_STATES = ("FAULT REACTION ACTIVE", "QUICK STOP ACTIVE")
 UNLOADED_FRACTION = 0.005
 #: CAN cycles in which a drive shows it took a quick stop: sent, applied at SYNC, reported.
 QUICK_STOP_SEEN_CYCLES = 3
+#: Newtons per pound-force.
+LBF_N = conversion_factor("lbf", "N")
 #: Axial load a stopped screw may hold when its drive lets go: its ring is harmless.
-LET_OFF_MIN_N = 1_000 * conversion_factor("lbf", "N")
+LET_OFF_MIN_N = 1_000 * LBF_N
 #: Shortest let-off of a held load: several periods of the nut's ring on the trapped oil.
 LET_OFF_MIN_S = 0.1
 
@@ -2116,37 +2118,96 @@ class Runner:
         holds its quick stop (`quick_stop_end = "hold"`) is brought back to
         torque mode at the torque it holds, which falls to zero at the
         unload rate; the nut gives way as the oil relaxes (decision 0026).
+        It needs only the drive and the clock: without the scan the drive is
+        cycled here, as the quick stop cycles it.
         """
-        if self._blind or not self._quick_stop_holds or self._drive.state != "QUICK STOP ACTIVE":
+        if not self._quick_stop_holds or self._drive.state != "QUICK STOP ACTIVE":
             return  # a drive that switches itself off lets go by itself
         holding_nm = self._drive.motor_torque_nm * self.stand.gear.ratio
-        load_n = abs(holding_nm) / (self._lead_per_rad_m * self.stand.screw.efficiency_backdriving)
+        load_n, read = self._held_load_n(holding_nm)
         if not math.isfinite(load_n) or load_n < LET_OFF_MIN_N:
             return
-        ramp_s = max(LET_OFF_MIN_S, load_n / self.stand.safety.unload_rate_n_per_s)
-        reading = ""
-        if self._hydraulic.cylinder is not None:
-            force_lbf = self._feedback("force") / conversion_factor("lbf", "N")
-            reading = f" ({self.stand.feedback.force} reads {force_lbf:.0f} lbf)"
+        source = f"as {self.stand.feedback.force} reads" if read else "at most, by the torque"
+        # a half cosine, whose steepest rate is the unload rate: no kink to ring the nut at
+        # its start or end
+        ramp_s = max(LET_OFF_MIN_S, math.pi / 2 * load_n / self.stand.safety.unload_rate_n_per_s)
         self._event(
             "info",
             "safing",
             "drive",
-            f"the stopped motor holds {holding_nm:.0f} N*m against the locked cylinder{reading}:"
-            f" letting it off through the motor's torque over {ramp_s * 1e3:.0f} ms",
+            f"the stopped motor holds {holding_nm:.0f} N*m against the locked cylinder,"
+            f" {load_n / LBF_N / 1000:.1f} kip {source}: letting it off through the motor's"
+            f" torque over {ramp_s * 1e3:.0f} ms",
         )
         self._motor.mode, self._motor.target = "torque", holding_nm
         self.io.drive.resume("torque")
         start_s = self.stand_time_s
+        resumed = False
         for _ in self._within_safe_state_time():
             elapsed_s = self.stand_time_s - start_s
-            self._motor.target = holding_nm * max(0.0, 1.0 - elapsed_s / ramp_s)
+            share = 0.5 * (1.0 + math.cos(math.pi * min(1.0, elapsed_s / ramp_s)))
+            self._motor.target = holding_nm * share
             self._safing_tick(control=False)
+            if self._blind:
+                self._read_stopping_drive()
+                self.io.drive.send(self._motor.target)
+            resumed = resumed or self._drive.state == "OPERATION ENABLED"
+            if elapsed_s >= ramp_s and not resumed:
+                raise _LetOffCutShortError(
+                    f"the drive stayed {self._drive.state} through the let-off: it did not take"
+                    " torque mode, and the load was not let off"
+                )
+            if self._drive.state not in ("OPERATION ENABLED", "QUICK STOP ACTIVE"):
+                raise _LetOffCutShortError(
+                    f"the let-off was cut short {elapsed_s * 1e3:.0f} ms into its"
+                    f" {ramp_s * 1e3:.0f} ms: the drive is {self._drive.state} with"
+                    f" {abs(self._motor.target):.0f} N*m of the held load's torque not let off"
+                )
             if elapsed_s >= ramp_s:
+                if read:  # a reading that was not the load at the start says nothing now
+                    self._note_load_left(load_n)
                 return
-        raise _SafingError(
+        raise _LetOffCutShortError(
             f"the held load was not let off within {self.stand.safety.safe_state_timeout_s:g} s"
         )
+
+    def _held_load_n(self, holding_nm: float) -> tuple[float, bool]:
+        """The axial load a screw holding `holding_nm` at rest carries; whether it was read.
+
+        At rest the screw's friction takes a share either way, so the torque
+        only bounds the load: between what that torque would drive (F·L/(2π·η))
+        and what back-drives against it (F·L·η′/(2π)). The force reading is
+        used when it falls between the two; otherwise (no reading, a rail, a
+        broken sensor) the upper bound, so the let-off is never hurried.
+        """
+        torque_nm = abs(holding_nm)
+        lowest_n = torque_nm * self.stand.screw.efficiency_driving / self._lead_per_rad_m
+        highest_n = torque_nm / (self._lead_per_rad_m * self.stand.screw.efficiency_backdriving)
+        if not self._blind and self._hydraulic.cylinder is not None:
+            reading_n = abs(self._feedback("force"))
+            if lowest_n <= reading_n <= highest_n:
+                return reading_n, True
+        return highest_n, False
+
+    def _note_load_left(self, held_n: float) -> None:
+        """Say so when the force reading shows most of the load still there after the let-off.
+
+        A screw seized in its bearings holds the load itself, and the motor's
+        torque never carried it: the cylinder keeps it locked. (A sound screw
+        is left with what its friction holds, a kip or two.)
+        """
+        if self._blind or self._hydraulic.cylinder is None:
+            return
+        left_n = abs(self._feedback("force"))
+        if left_n >= max(LET_OFF_MIN_N, held_n / 2):
+            self._event(
+                "warning",
+                "safing",
+                "drive",
+                f"{self.stand.feedback.force} still reads {left_n / LBF_N:.0f} lbf after the"
+                " let-off: the screw holds it, not the motor (seized?), and the cylinder keeps"
+                " it locked",
+            )
 
     def _disabled_after(self, stop: Callable[[], None]) -> None:
         """`stop` the drive, then disable it, even when the stop could not be followed.
@@ -2158,8 +2219,13 @@ class Runner:
         try:
             stop()
         except Exception as exc:
-            self.io.drive.disable()
-            raise _SafingError(f"{exc}; disabled without being seen to stop") from exc
+            cut_short = isinstance(exc, _LetOffCutShortError)
+            try:
+                self.io.drive.disable()
+            except Exception as refused:
+                raise _SafingError(f"{exc}; then the disable failed too: {refused}") from exc
+            then = "disabled with it" if cut_short else "disabled without being seen to stop"
+            raise _SafingError(f"{exc}; {then}") from exc
         self.io.drive.disable()
 
     def _watch_drive_stop(self) -> None:
@@ -2232,6 +2298,10 @@ class Runner:
 
 class _SafingError(RuntimeError):
     """A stage of the safe-state procedure that did not reach its end state in time."""
+
+
+class _LetOffCutShortError(_SafingError):
+    """The motor could not let the load the stopped screw held off to its end."""
 
 
 class _UnloadInterlockError(_SafingError):

@@ -27,6 +27,7 @@ from rig.runner import (
 from rig.safety import RunState, spherical_bearing_load
 from rig.sequence import (
     CheckResult,
+    HydraulicCommand,
     MotorCommand,
     Plan,
     Step,
@@ -869,41 +870,106 @@ def test_a_drive_that_stops_by_itself_trips_and_is_watched_to_rest_before_it_is_
     assert_safe(fake)
 
 
-#: Holding torque of the let-off tests, and the axial load it stands for when the load
-#: back-drives the 0.5 in lead at 0.78: F = 2*pi*T / (L*eta') = 126.9 kN (28.5 kip).
+#: Holding torque of the let-off tests. The load it holds at rest lies between what it
+#: would drive, F = 2*pi*T*eta / L = 84.1 kN (18.9 kip), and what back-drives against it,
+#: F = 2*pi*T / (L*eta') = 126.9 kN (28.5 kip), for the 0.5 in lead at 0.85 and 0.78.
 HELD_NM = 200.0
 HELD_N = 2 * math.pi * HELD_NM / (0.5 * 0.0254 * 0.78)
+#: Time from the e-stop into the let-off at which the second faults strike.
+DURING_LET_OFF_S = 1.05
 
 
 def held_then_estop(
-    holds_quick_stop: bool, torque_nm: float = HELD_NM
+    holds_quick_stop: bool,
+    torque_nm: float = HELD_NM,
+    load_lbf: float | None = None,
+    fault: Callable[[FakeStand], None] | None = None,
 ) -> tuple[FakeStand, RunOutcome]:
-    """A motor holding `torque_nm` when the e-stop opens at 1 s; the stand left safe."""
+    """A motor holding `torque_nm` (the cylinder `load_lbf`) as the e-stop opens at 1 s."""
     fake = FakeStand(STAND)
     fake.drive.torque_nm = torque_nm
     fake.drive.holds_quick_stop = holds_quick_stop
     fake.estop_open_at_s = 1.0
-    plan = Plan("test", (Step("hold", StepKind.HOLD, motor=MotorCommand("velocity", Hold(0, 3))),))
-    outcome = Runner(fake, STAND, plan, options()).execute()
+    if fault is not None:
+        fault(fake)
+    motor = MotorCommand("velocity", Hold(0, 3))
+    if load_lbf is None:
+        step = Step("hold", StepKind.HOLD, motor=motor)
+    else:
+        hydraulic = HydraulicCommand("force", Hold(load_lbf * LBF, 3))
+        step = Step("hold", StepKind.HOLD, hydraulic=hydraulic, motor=motor, cylinder="large")
+    outcome = Runner(fake, STAND, Plan("test", (step,)), options()).execute()
     assert outcome.status == "tripped"
     assert_safe(fake)
     return fake, outcome
 
 
+def let_off_targets(fake: FakeStand) -> tuple[np.ndarray, np.ndarray]:
+    """(times, torques) the runner sent the drive in torque mode."""
+    times, targets = np.array([(t, x) for t, mode, x in fake.drive.sent if mode == "torque"]).T
+    return times, targets
+
+
 def test_a_held_quick_stop_lets_the_load_off_through_the_motor_at_the_unload_rate() -> None:
+    """A half cosine from the held torque, steepest at the unload rate, for 28.5 kip at most."""
     fake, outcome = held_then_estop(holds_quick_stop=True)
-    let_off = [(t, target) for t, mode, target in fake.drive.sent if mode == "torque"]
-    ramp_s = HELD_N / STAND.safety.unload_rate_n_per_s  # 126.9 kN at 200 kip/s: 143 ms
-    assert let_off[0][1] == pytest.approx(HELD_NM), "from the torque it held: no jolt"
-    assert let_off[-1][1] == 0.0
-    times, targets = np.array(let_off).T
-    falling = targets > 0
-    slope_nm_per_s = np.polyfit(times[falling], targets[falling], 1)[0]
-    assert slope_nm_per_s == pytest.approx(-HELD_NM / ramp_s, rel=0.02)
-    assert times[~falling][0] - times[0] == pytest.approx(ramp_s, abs=2e-3)
+    rate_n_per_s = STAND.safety.unload_rate_n_per_s
+    ramp_s = math.pi / 2 * HELD_N / rate_n_per_s  # 126.9 kN, steepest at 200 kip/s: 224 ms
+    times, targets = let_off_targets(fake)
+    assert targets[0] == pytest.approx(HELD_NM, rel=1e-3), "from the torque it held: no jolt"
+    assert targets[-1] == 0.0
+    tau = times - times[0]
+    assert targets == pytest.approx(HELD_NM * (1 + np.cos(np.pi * np.minimum(tau / ramp_s, 1))) / 2)
+    assert tau[-1] == pytest.approx(ramp_s, abs=2e-3)
+    steepest_nm_per_s = np.max(-np.diff(targets) / np.diff(times))
+    assert steepest_nm_per_s * HELD_N / HELD_NM == pytest.approx(rate_n_per_s, rel=0.01)
     [event] = [e for e in outcome.events if "letting it off" in e.message]
-    assert f"holds {HELD_NM:.0f} N*m against the locked cylinder" in event.message
-    assert event.message.endswith(f"over {ramp_s * 1e3:.0f} ms")
+    assert event.message == (
+        f"the stopped motor holds {HELD_NM:.0f} N*m against the locked cylinder, 28.5 kip at"
+        f" most, by the torque: letting it off through the motor's torque over"
+        f" {ramp_s * 1e3:.0f} ms"
+    )
+
+
+@pytest.mark.parametrize(
+    ("load_lbf", "let_off_lbf"), [(25_000.0, 25_000.0), (5_000.0, HELD_N / LBF)]
+)
+def test_the_let_off_is_timed_by_the_force_read_when_the_torque_allows_it(
+    load_lbf: float, let_off_lbf: float
+) -> None:
+    """25 kip is a load 200 N*m can hold; 5 kip is not (a bad reading): the torque's bound."""
+    fake, outcome = held_then_estop(holds_quick_stop=True, load_lbf=load_lbf)
+    times, _ = let_off_targets(fake)
+    ramp_s = math.pi / 2 * let_off_lbf * LBF / STAND.safety.unload_rate_n_per_s
+    assert times[-1] - times[0] == pytest.approx(ramp_s, abs=2e-3)
+    [event] = [e for e in outcome.events if "letting it off" in e.message]
+    read = "as thrust_rod reads" if load_lbf == let_off_lbf else "at most, by the torque"
+    assert f"{let_off_lbf / 1000:.1f} kip {read}" in event.message
+
+
+def test_a_drive_that_faults_during_the_let_off_leaves_it_unconfirmed_and_says_so() -> None:
+    def drive_fault(fake: FakeStand) -> None:
+        fake.drive.fault_at_s = DURING_LET_OFF_S
+
+    _, outcome = held_then_estop(holds_quick_stop=True, fault=drive_fault)
+    safe = safe_event(outcome)
+    assert safe.severity == "warning"
+    assert "not confirmed: drive disabled (the let-off was cut short" in safe.message
+    assert "the drive is FAULT with" in safe.message and "disabled with it" in safe.message
+
+
+def test_a_scan_lost_during_the_let_off_does_not_stop_it() -> None:
+    """It needs the drive and the clock only: the drive is cycled without the scan."""
+
+    def scan_lost(fake: FakeStand) -> None:
+        fake.read_error_at_s = DURING_LET_OFF_S
+
+    fake, outcome = held_then_estop(holds_quick_stop=True, fault=scan_lost)
+    times, targets = let_off_targets(fake)
+    ramp_s = math.pi / 2 * HELD_N / STAND.safety.unload_rate_n_per_s
+    assert times[-1] - times[0] == pytest.approx(ramp_s, abs=2e-3)
+    assert targets[-1] == 0.0 and times[-1] > DURING_LET_OFF_S + 0.1
+    assert not [e for e in outcome.events if "cut short" in e.message]
 
 
 @pytest.mark.parametrize(
