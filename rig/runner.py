@@ -1563,7 +1563,7 @@ class Runner:
         watch = self._load_cell_error
         if watch is None:
             return
-        if self._shunt_checks and any(worker.is_alive() for worker in self._shunt_checks):
+        if self._shunted():
             watch.reset()
             return
         values, column, feedback = self._last_values, self._column, self.stand.feedback
@@ -1999,6 +1999,14 @@ class Runner:
                 return
             yield count
 
+    def _shunted(self) -> bool:
+        """Whether a shunt check on a thread of its own may still have a bridge shunted.
+
+        Finished checks are forgotten, so the paced tick asks only the live ones.
+        """
+        self._shunt_checks = [worker for worker in self._shunt_checks if worker.is_alive()]
+        return bool(self._shunt_checks)
+
     def _hold_for_shunt_checks(self) -> None:
         """Hold the load, watched as the unload is, while an interrupted shunt check unwinds.
 
@@ -2007,12 +2015,12 @@ class Runner:
         """
         held_ticks = 0
         for _ in range(round(CALL_UNWIND_S / self._dt_s)):
-            if not any(worker.is_alive() for worker in self._shunt_checks):
+            if not self._shunted():
                 break
             self._safing_tick(control=True)
             held_ticks += 1
         if held_ticks:
-            still_shunted = any(worker.is_alive() for worker in self._shunt_checks)
+            still_shunted = self._shunted()
             self._note_shunt_wait(held_ticks, still_shunted)
 
     def _note_shunt_wait(self, held_ticks: int, still_shunted: bool) -> None:
