@@ -33,9 +33,23 @@ from rig.sequence import CheckResult
 LOADED_RATIO = 0.95
 
 
+#: Frequencies closer than this share of each other are one frequency, run once.
+SAME_FREQUENCY = 1e-6
+
+
 def oscillation_frequencies_hz(params: ParameterSet) -> list[float]:
-    """What each level oscillates at, rising: `frequency` and `oscillation_frequencies`."""
-    return sorted({params["frequency"], *params["oscillation_frequencies"]})
+    """What each level oscillates at, rising: `frequency` and `oscillation_frequencies`.
+
+    One given twice, or within rounding of another, runs once (as `frequency` if it is).
+    """
+    frequencies: list[float] = []
+    for frequency_hz in sorted([params["frequency"], *params["oscillation_frequencies"]]):
+        if frequencies and frequency_hz - frequencies[-1] <= SAME_FREQUENCY * frequency_hz:
+            if frequency_hz == params["frequency"]:
+                frequencies[-1] = frequency_hz
+            continue
+        frequencies.append(frequency_hz)
+    return frequencies
 
 
 def level_check(
@@ -224,8 +238,9 @@ def _impedances(
     if not by_frequency:
         return {}
     at_frequency = [entry for entry in by_frequency if entry["frequency_hz"] == params["frequency"]]
-    flat = {key: value for key, value in (at_frequency or by_frequency)[0].items()}
-    del flat["frequency_hz"]
+    if not at_frequency:  # cut short before its oscillation at `frequency`
+        return {"impedance_by_frequency": by_frequency}
+    flat = {key: value for key, value in at_frequency[0].items() if key != "frequency_hz"}
     return {**flat, "impedance_by_frequency": by_frequency}
 
 

@@ -97,6 +97,8 @@ LBF_N = conversion_factor("lbf", "N")
 LET_OFF_MIN_N = 1_000 * LBF_N
 #: Shortest let-off of a held load: several periods of the nut's ring on the trapped oil.
 LET_OFF_MIN_S = 0.1
+#: Scan backlog beyond which the newest reading no longer tells the load now.
+STALE_READING_S = 0.02
 
 
 class Sink(Protocol):
@@ -2087,7 +2089,12 @@ class Runner:
         """
         if self._drive_lost:
             if self._drive_stops_itself:
-                self._disabled_after(self._watch_drive_stop)
+
+                def watched_then_let_off() -> None:
+                    self._watch_drive_stop()
+                    self._let_off_held_load()  # a drive that holds its own stop at rest
+
+                self._disabled_after(watched_then_let_off)
             else:
                 self.io.drive.disable()
             return
@@ -2126,8 +2133,9 @@ class Runner:
         holds its quick stop (`quick_stop_end = "hold"`) is brought back to
         torque mode at the torque it holds, which falls to zero at the
         unload rate; the nut gives way as the oil relaxes (decision 0026).
-        It needs only the drive and the clock: without the scan the drive is
-        cycled here, as the quick stop cycles it.
+        It needs only the drive and the clock: where the tick does not cycle
+        the drive (no scan, or a drive that stopped by itself), it is cycled
+        here, as the quick stop and the watch of a stopping drive cycle it.
         """
         if not self._quick_stop_holds or self._drive.state != "QUICK STOP ACTIVE":
             return  # a drive that switches itself off lets go by itself
@@ -2151,12 +2159,12 @@ class Runner:
         self.io.drive.resume("torque")
         start_s = self.stand_time_s
         resumed = False
-        for _ in self._within_safe_state_time():
+        for tick in self._within_safe_state_time():
             elapsed_s = self.stand_time_s - start_s
             share = 0.5 * (1.0 + math.cos(math.pi * min(1.0, elapsed_s / ramp_s)))
             self._motor.target = holding_nm * share
             self._safing_tick(control=False)
-            if self._blind:
+            if (self._blind or not self._motor.enabled) and tick % self._can_every == 0:
                 self._read_stopping_drive()
                 self.io.drive.send(self._motor.target)
             resumed = resumed or self._drive.state == "OPERATION ENABLED"
@@ -2172,8 +2180,7 @@ class Runner:
                     f" {abs(self._motor.target):.0f} N*m of the held load's torque not let off"
                 )
             if elapsed_s >= ramp_s:
-                if read:  # a reading that was not the load at the start says nothing now
-                    self._note_load_left(load_n)
+                self._note_load_left(load_n)
                 return
         raise _LetOffCutShortError(
             f"the held load was not let off within {self.stand.safety.safe_state_timeout_s:g} s"
@@ -2185,29 +2192,39 @@ class Runner:
         At rest the screw's friction takes a share either way, so the torque
         only bounds the load: between what that torque would drive (F·L/(2π·η))
         and what back-drives against it (F·L·η′/(2π)). The force reading is
-        used when it falls between the two; otherwise (no reading, a rail, a
-        broken sensor) the upper bound, so the let-off is never hurried.
+        used when it falls between the two; otherwise (no reading to trust, or
+        one the torque cannot be holding) the upper bound, so the let-off is
+        never hurried.
         """
         torque_nm = abs(holding_nm)
         lowest_n = torque_nm * self.stand.screw.efficiency_driving / self._lead_per_rad_m
         highest_n = torque_nm / (self._lead_per_rad_m * self.stand.screw.efficiency_backdriving)
-        if not self._blind and self._hydraulic.cylinder is not None:
-            reading_n = abs(self._feedback("force"))
-            if lowest_n <= reading_n <= highest_n:
-                return reading_n, True
+        reading_n = self._trusted_force_n()
+        if reading_n is not None and lowest_n <= abs(reading_n) <= highest_n:
+            return abs(reading_n), True
         return highest_n, False
 
+    def _trusted_force_n(self) -> float | None:
+        """The force reading now, or None where it says nothing of the load now.
+
+        None without a scan or a cylinder, behind a backlog (the reading is
+        that old), or when the channel has been at its rail this run.
+        """
+        if self._blind or self._hydraulic.cylinder is None or self._backlog_s > STALE_READING_S:
+            return None
+        if self._column[self.stand.feedback.force] in self._saturated_reported:
+            return None
+        return self._feedback("force")
+
     def _note_load_left(self, held_n: float) -> None:
-        """Say so when the force reading shows most of the load still there after the let-off.
+        """Say so when the force reading shows a large load still there after the let-off.
 
         A screw seized in its bearings holds the load itself, and the motor's
         torque never carried it: the cylinder keeps it locked. (A sound screw
         is left with what its friction holds, a kip or two.)
         """
-        if self._blind or self._hydraulic.cylinder is None:
-            return
-        left_n = abs(self._feedback("force"))
-        if left_n >= max(LET_OFF_MIN_N, held_n / 2):
+        left_n = self._trusted_force_n()
+        if left_n is not None and abs(left_n) >= max(LET_OFF_MIN_N, held_n / 2):
             self._event(
                 "warning",
                 "safing",

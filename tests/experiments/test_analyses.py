@@ -23,6 +23,7 @@ from experiments import (
     passive_damping,
     stiff_arm,
     transient,
+    transient_analysis,
     transverse,
 )
 from experiments.common import IN_M, nut_to_screw_rad
@@ -1345,6 +1346,37 @@ def test_transient_impedance_at_each_oscillation_frequency(tmp_path: Path) -> No
             assert entry["oscillation_force_ratio"] == pytest.approx(0.9, rel=0.01)
         # the flat keys stay those at `frequency`, as with one frequency
         assert levels[name]["impedance_phase_deg"] == entries[1]["impedance_phase_deg"]
+
+
+def test_a_level_cut_short_before_its_oscillation_at_frequency_has_no_headline_impedance(
+    tmp_path: Path,
+) -> None:
+    """Stopped after L2's 2 Hz oscillation: its 6 Hz keys are absent, not the 2 Hz figures."""
+    frequencies = ("oscillation_frequencies=2 Hz, 12 Hz",)
+    params, plan = transient_plan(frequencies)
+    last = "L2 (25 kip) oscillation 2 Hz"
+    spans = until(lay_out(plan, {last: "aborted"}), last)
+    checks = [span.name for span in spans if span.name.endswith("check")]
+    events = check_events(spans, {name: f"{level_of(name)}: within limits" for name in checks})
+    log = transient_log(
+        tmp_path, spans, SMALL_BACKDRIVE_REV, events, "aborted", overrides=frequencies
+    )
+
+    levels = {
+        level["level"]: level
+        for level in transient.EXPERIMENT.analyze(log, params, stand())["levels"]
+    }
+    assert [e["frequency_hz"] for e in levels["L2"]["impedance_by_frequency"]] == [2.0]
+    assert "impedance_lbf_per_in" not in levels["L2"]
+    assert levels["L1"]["impedance_lbf_per_in"] == pytest.approx(TRAIN_LBF_PER_IN, rel=0.01)
+
+
+def test_frequencies_within_rounding_of_each_other_run_once() -> None:
+    """5.9999999999 Hz is the 6 Hz of `frequency`: one step, named and timed at 6 Hz."""
+    params, plan = transient_plan(("oscillation_frequencies=5.9999999999 Hz, 12 Hz",))
+    assert transient_analysis.oscillation_frequencies_hz(params) == [6.0, 12.0]
+    names = [step.name for step in plan.steps if step.level == "L1" and "oscillation" in step.name]
+    assert names == ["L1 (10 kip) oscillation 6 Hz", "L1 (10 kip) oscillation 12 Hz"]
 
 
 def test_transient_campaign_tripped_by_a_jammed_screw(tmp_path: Path) -> None:

@@ -106,6 +106,7 @@ class FakeDrive:
 
     def resume(self, mode: str) -> None:
         self.quick_stopping, self.mode = False, mode
+        self.own_stop_at_s = None  # a stop of its own, held at rest, is over too
 
     def disable(self) -> None:
         if self.silent_at_s is not None and self.clock[0] >= self.silent_at_s:

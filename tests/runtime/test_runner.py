@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 import threading
 import time
 from collections.abc import Callable
@@ -945,6 +946,57 @@ def test_the_let_off_is_timed_by_the_force_read_when_the_torque_allows_it(
     [event] = [e for e in outcome.events if "letting it off" in e.message]
     read = "as thrust_rod reads" if load_lbf == let_off_lbf else "at most, by the torque"
     assert f"{let_off_lbf / 1000:.1f} kip {read}" in event.message
+
+
+@pytest.mark.parametrize("load_lbf", [25_000.0, 40_000.0])
+def test_a_load_still_read_after_the_let_off_is_said_to_be_locked_in(load_lbf: float) -> None:
+    """The double's cylinder keeps its load whatever the motor does: a seized screw's picture.
+
+    40 kip is more than 200 N*m can hold: the motor never carried it, which is the point.
+    """
+    _, outcome = held_then_estop(holds_quick_stop=True, load_lbf=load_lbf)
+    [warning] = [e for e in outcome.events if "after the let-off" in e.message]
+    assert warning.severity == "warning"
+    left = re.match(
+        r"thrust_rod still reads (\d+) lbf after the let-off: the screw holds it", warning.message
+    )
+    assert left is not None and float(left.group(1)) == pytest.approx(load_lbf, rel=0.01)
+
+
+def test_a_reading_behind_a_backlog_neither_times_the_let_off_nor_warns() -> None:
+    """From the e-stop on, 100 scans behind at 2 kHz (50 ms): the torque's bound, nothing said."""
+
+    def fallen_behind(fake: FakeStand) -> None:
+        read = fake.read_block
+
+        def behind() -> AnalogBlock:
+            block = read()
+            return replace(block, backlog_scans=100) if fake.clock[0] >= 0.999 else block
+
+        fake.read_block = behind  # type: ignore[method-assign]
+
+    fake, outcome = held_then_estop(holds_quick_stop=True, load_lbf=25_000.0, fault=fallen_behind)
+    times, _ = let_off_targets(fake)
+    ramp_s = math.pi / 2 * HELD_N / STAND.safety.unload_rate_n_per_s
+    assert times[-1] - times[0] == pytest.approx(ramp_s, abs=2e-3)
+    assert not [e for e in outcome.events if "after the let-off" in e.message]
+
+
+def test_a_drive_that_stops_by_itself_and_holds_is_let_off_before_it_is_disabled() -> None:
+    """As on a lost master: its own quick stop, held at rest, then the same let-off."""
+    fake = FakeStand(STAND)
+    fake.drive.holds_quick_stop = True
+    fake.drive.torque_nm = HELD_NM
+    fake.drive.own_stop_at_s = 1.0
+    spin = Step("spin", StepKind.HOLD, motor=MotorCommand("velocity", Hold(20.0, 3.0)))
+    outcome = Runner(fake, STAND, Plan("test", (spin,)), options()).execute()
+    assert outcome.status == "tripped"
+    times, targets = let_off_targets(fake)
+    assert targets[0] == pytest.approx(HELD_NM) and targets[-1] == 0.0
+    ramp_s = math.pi / 2 * HELD_N / STAND.safety.unload_rate_n_per_s
+    assert times[-1] - times[0] == pytest.approx(ramp_s, abs=2e-3)
+    assert safe_event(outcome).severity == "info"
+    assert_safe(fake)
 
 
 def test_a_drive_that_faults_during_the_let_off_leaves_it_unconfirmed_and_says_so() -> None:
