@@ -2157,6 +2157,15 @@ class Runner:
         )
         self._motor.mode, self._motor.target = "torque", holding_nm
         self.io.drive.resume("torque")
+        watching = self._watching_stop
+        self._watching_stop = True  # the tick's rows record the drive read here
+        try:
+            self._ramp_held_torque_down(holding_nm, load_n, ramp_s)
+        finally:
+            self._watching_stop = watching
+
+    def _ramp_held_torque_down(self, holding_nm: float, load_n: float, ramp_s: float) -> None:
+        """The let-off's ramp, tick by tick; cut short if the drive leaves torque control."""
         start_s = self.stand_time_s
         resumed = False
         for tick in self._within_safe_state_time():
