@@ -99,6 +99,11 @@ LET_OFF_MIN_N = 1_000 * LBF_N
 LET_OFF_MIN_S = 0.1
 #: Scan backlog beyond which the newest reading no longer tells the load now.
 STALE_READING_S = 0.02
+#: Load still read after a let-off that counts as locked in: a sound screw is left with
+#: well under 1 kip (0.7 kip at most on the simulated stand), a seized one with most of it.
+LOCKED_MIN_N = 2_000 * LBF_N
+#: ... and as a share of the load read as the let-off began.
+LOCKED_SHARE = 0.1
 
 
 class Sink(Protocol):
@@ -426,6 +431,8 @@ class Runner:
         self._motor_may_yield = False
         self._next_poll_s = 0.0
         self._saturated_reported: set[int] = set()
+        #: The inputs at their rail on the block read last (watched or not, as when safing).
+        self._railed_now = np.zeros(0, dtype=bool)
         self._pending_trips: list[Trip] = []
         #: The stand's limits, watched from the first tick to the end of a controlled unload.
         self._stand_limits = LimitBank([self._detector(d) for d in stand.safety.limits.values()])
@@ -1118,6 +1125,7 @@ class Runner:
         values = block.values
         n_analog = values.shape[1]
         low, high = self._extremes
+        self._railed_now = block.saturated
         low[:n_analog] = values.min(axis=0)
         high[:n_analog] = values.max(axis=0)
         self._last_values[:n_analog] = values[-1]
@@ -2159,39 +2167,51 @@ class Runner:
         self.io.drive.resume("torque")
         watching = self._watching_stop
         self._watching_stop = True  # the tick's rows record the drive read here
+        read_at_start_n = self._trusted_force_n()
         try:
-            self._ramp_held_torque_down(holding_nm, load_n, ramp_s)
+            self._ramp_held_torque_down(holding_nm, ramp_s)
         finally:
             self._watching_stop = watching
+        self._check_load_left(load_n if read_at_start_n is None else abs(read_at_start_n))
 
-    def _ramp_held_torque_down(self, holding_nm: float, load_n: float, ramp_s: float) -> None:
-        """The let-off's ramp, tick by tick; cut short if the drive leaves torque control."""
+    def _ramp_held_torque_down(self, holding_nm: float, ramp_s: float) -> None:
+        """The let-off's ramp, tick by tick; cut short if the drive leaves torque control.
+
+        Until the drive has taken torque mode it may still show its held
+        quick stop; after that, anything but OPERATION ENABLED (a fault, a
+        quick stop of its own, silence) cuts the let-off short.
+        """
         start_s = self.stand_time_s
         resumed = False
-        for tick in self._within_safe_state_time():
-            elapsed_s = self.stand_time_s - start_s
-            share = 0.5 * (1.0 + math.cos(math.pi * min(1.0, elapsed_s / ramp_s)))
-            self._motor.target = holding_nm * share
-            self._safing_tick(control=False)
-            if (self._blind or not self._motor.enabled) and tick % self._can_every == 0:
-                self._read_stopping_drive()
-                self.io.drive.send(self._motor.target)
-            resumed = resumed or self._drive.state == "OPERATION ENABLED"
-            if elapsed_s >= ramp_s and not resumed:
-                raise _LetOffCutShortError(
-                    f"the drive stayed {self._drive.state} through the let-off: it did not take"
-                    " torque mode, and the load was not let off"
-                )
-            if self._drive.state not in ("OPERATION ENABLED", "QUICK STOP ACTIVE"):
-                raise _LetOffCutShortError(
-                    f"the let-off was cut short {elapsed_s * 1e3:.0f} ms into its"
-                    f" {ramp_s * 1e3:.0f} ms: the drive is {self._drive.state} with"
-                    f" {abs(self._motor.target):.0f} N*m of the held load's torque not let off"
-                )
-            if elapsed_s >= ramp_s:
-                self._note_load_left(load_n)
-                return
-        raise _LetOffCutShortError(
+        elapsed_s = 0.0
+        try:
+            for tick in self._within_safe_state_time():
+                elapsed_s = self.stand_time_s - start_s
+                share = 0.5 * (1.0 + math.cos(math.pi * min(1.0, elapsed_s / ramp_s)))
+                self._motor.target = holding_nm * share
+                self._safing_tick(control=False)
+                if (self._blind or not self._motor.enabled) and tick % self._can_every == 0:
+                    self._read_stopping_drive()
+                    self.io.drive.send(self._motor.target)
+                state = self._drive.state
+                resumed = resumed or state == "OPERATION ENABLED"
+                if elapsed_s >= ramp_s and not resumed:
+                    raise _LetOffError(
+                        f"the drive stayed {state} through the let-off: it did not take torque"
+                        " mode, and the load was not let off"
+                    )
+                if state != "OPERATION ENABLED" and (resumed or state != "QUICK STOP ACTIVE"):
+                    raise _LetOffError(f"the drive is {state}")
+                if elapsed_s >= ramp_s:
+                    return
+        except Exception as exc:
+            why = exc if isinstance(exc, _LetOffError) else f"{exc}"
+            raise _LetOffError(
+                f"the let-off was cut short {elapsed_s * 1e3:.0f} ms into its"
+                f" {ramp_s * 1e3:.0f} ms ({why}), with {abs(self._motor.target):.0f} N*m of the"
+                " held load's torque not let off"
+            ) from exc
+        raise _LetOffError(
             f"the held load was not let off within {self.stand.safety.safe_state_timeout_s:g} s"
         )
 
@@ -2217,30 +2237,41 @@ class Runner:
         """The force reading now, or None where it says nothing of the load now.
 
         None without a scan or a cylinder, behind a backlog (the reading is
-        that old), or when the channel has been at its rail this run.
+        that old), when the channel is at its rail or has been this run, or
+        when the other load cell in series does not bear it out (beyond the
+        load-cell comparison's limit: one of them is stuck or broken).
         """
         if self._blind or self._hydraulic.cylinder is None or self._backlog_s > STALE_READING_S:
             return None
-        if self._column[self.stand.feedback.force] in self._saturated_reported:
+        column = self._column[self.stand.feedback.force]
+        if column in self._saturated_reported or (
+            column < self._railed_now.size and self._railed_now[column]
+        ):
             return None
-        return self._feedback("force")
+        reading_n = self._feedback("force")
+        comparison = self.stand.safety.errors.load_cells
+        if comparison is not None:
+            bearing_column = self._column[self.stand.feedback.bearing_load]
+            bearing_n = float(self._last_values[bearing_column]) * self._bearing_to_n
+            railed = bearing_column < self._railed_now.size and self._railed_now[bearing_column]
+            if railed or abs(reading_n - bearing_n) > comparison.limit:
+                return None
+        return reading_n
 
-    def _note_load_left(self, held_n: float) -> None:
-        """Say so when the force reading shows a large load still there after the let-off.
+    def _check_load_left(self, held_n: float) -> None:
+        """Leave the drive stage unconfirmed when a trusted reading shows the load still there.
 
         A screw seized in its bearings holds the load itself, and the motor's
-        torque never carried it: the cylinder keeps it locked. (A sound screw
-        is left with what its friction holds, a kip or two.)
+        torque never carried it: the cylinder keeps it locked, and whoever
+        goes near the stand must know. `held_n` is the load read as the
+        let-off began, or the torque's bound where there was no reading.
         """
         left_n = self._trusted_force_n()
-        if left_n is not None and abs(left_n) >= max(LET_OFF_MIN_N, held_n / 2):
-            self._event(
-                "warning",
-                "safing",
-                "drive",
+        if left_n is not None and abs(left_n) >= max(LOCKED_MIN_N, LOCKED_SHARE * held_n):
+            raise _LetOffError(
                 f"{self.stand.feedback.force} still reads {left_n / LBF_N:.0f} lbf after the"
                 " let-off: the screw holds it, not the motor (seized?), and the cylinder keeps"
-                " it locked",
+                " it locked"
             )
 
     def _disabled_after(self, stop: Callable[[], None]) -> None:
@@ -2253,7 +2284,7 @@ class Runner:
         try:
             stop()
         except Exception as exc:
-            cut_short = isinstance(exc, _LetOffCutShortError)
+            cut_short = isinstance(exc, _LetOffError)
             try:
                 self.io.drive.disable()
             except Exception as refused:
@@ -2334,8 +2365,8 @@ class _SafingError(RuntimeError):
     """A stage of the safe-state procedure that did not reach its end state in time."""
 
 
-class _LetOffCutShortError(_SafingError):
-    """The motor could not let the load the stopped screw held off to its end."""
+class _LetOffError(_SafingError):
+    """The load the stopped screw held was not let off: cut short, or still there after."""
 
 
 class _UnloadInterlockError(_SafingError):

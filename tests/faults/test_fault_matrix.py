@@ -82,6 +82,9 @@ def test_trip_fault_ends_safe_logged_and_exit_1(
     if spec.startswith("can-silence"):
         # a drive that does not answer cannot be confirmed disabled; the rest still is
         assert safe.severity == "warning" and "not confirmed: drive disabled" in safe.message
+    elif spec.startswith("screw-jam"):
+        # the seized screw holds the load, not the motor: it stays locked in the cylinder
+        assert safe.severity == "warning" and "the cylinder keeps it locked" in safe.message
     else:
         assert safe.severity == "info", safe.message
     if spec.startswith("drive-fault"):  # the drive's own emergency message is in the log

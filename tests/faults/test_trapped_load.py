@@ -81,3 +81,21 @@ def test_a_trip_while_stroking_stops_the_nut_before_the_locked_cylinder_overload
         assert high < highest_lbf and low > -0.05 * STROKING_LBF
     else:
         assert high > highest_lbf, "the slow stop drives the nut into the locked oil"
+
+
+def test_a_seized_screw_leaves_the_load_locked_and_the_safe_event_says_so(tmp_path: Path) -> None:
+    """The motor never carried what the seized screw holds: letting off its torque frees none."""
+    request = RunRequest(
+        "transverse",
+        overrides=("cycles=2",),
+        out_dir=str(tmp_path),
+        faults=(f"screw-jam@{STROKE_FAULT_S}",),
+        yes=True,
+    )
+    result = run(request)
+    assert exit_status(result.status) == 1
+    [safe] = [event for event in result.events if event.kind == "safe"]
+    assert safe.severity == "warning"
+    assert "the screw holds it, not the motor (seized?), and the cylinder keeps it locked" in (
+        safe.message
+    )

@@ -885,8 +885,12 @@ def held_then_estop(
     torque_nm: float = HELD_NM,
     load_lbf: float | None = None,
     fault: Callable[[FakeStand], None] | None = None,
+    drive_answers: bool = True,
 ) -> tuple[FakeStand, RunOutcome]:
-    """A motor holding `torque_nm` (the cylinder `load_lbf`) as the e-stop opens at 1 s."""
+    """A motor holding `torque_nm` (the cylinder `load_lbf`) as the e-stop opens at 1 s.
+
+    The stand is left safe: the drive disabled too, unless it stopped answering.
+    """
     fake = FakeStand(STAND)
     fake.drive.torque_nm = torque_nm
     fake.drive.holds_quick_stop = holds_quick_stop
@@ -901,7 +905,9 @@ def held_then_estop(
         step = Step("hold", StepKind.HOLD, hydraulic=hydraulic, motor=motor, cylinder="large")
     outcome = Runner(fake, STAND, Plan("test", (step,)), options()).execute()
     assert outcome.status == "tripped"
-    assert_safe(fake)
+    assert fake.valve_current_a == 0.0
+    assert not fake.lines["pump_run"] and not fake.lines["unload_valve"]
+    assert not fake.drive.enabled or not drive_answers
     return fake, outcome
 
 
@@ -949,18 +955,74 @@ def test_the_let_off_is_timed_by_the_force_read_when_the_torque_allows_it(
 
 
 @pytest.mark.parametrize("load_lbf", [25_000.0, 40_000.0])
-def test_a_load_still_read_after_the_let_off_is_said_to_be_locked_in(load_lbf: float) -> None:
+def test_a_load_still_read_after_the_let_off_leaves_the_drive_stage_unconfirmed(
+    load_lbf: float,
+) -> None:
     """The double's cylinder keeps its load whatever the motor does: a seized screw's picture.
 
     40 kip is more than 200 N*m can hold: the motor never carried it, which is the point.
+    Whoever goes near the stand must know, so the `safe` event is a warning.
     """
     _, outcome = held_then_estop(holds_quick_stop=True, load_lbf=load_lbf)
-    [warning] = [e for e in outcome.events if "after the let-off" in e.message]
-    assert warning.severity == "warning"
-    left = re.match(
-        r"thrust_rod still reads (\d+) lbf after the let-off: the screw holds it", warning.message
+    safe = safe_event(outcome)
+    assert safe.severity == "warning"
+    left = re.search(
+        r"not confirmed: drive disabled \(thrust_rod still reads (\d+) lbf after the let-off:"
+        r" the screw holds it, not the motor \(seized\?\), and the cylinder keeps it locked;"
+        r" disabled with it\)",
+        safe.message,
     )
     assert left is not None and float(left.group(1)) == pytest.approx(load_lbf, rel=0.01)
+
+
+def test_a_reading_the_other_load_cell_does_not_bear_out_is_not_trusted() -> None:
+    """The rod cell stuck at 25 kip, the bearing cell at 0.7 kip: neither times nor warns."""
+
+    def rod_cell_stuck(fake: FakeStand) -> None:
+        read = fake.read_block
+        bearing = fake._index["thrust_bearing"]
+
+        def stuck() -> AnalogBlock:
+            block = read()
+            if fake.clock[0] >= 0.999:
+                block.values[:, bearing] = 700.0
+            return block
+
+        fake.read_block = stuck  # type: ignore[method-assign]
+
+    fake, outcome = held_then_estop(holds_quick_stop=True, load_lbf=25_000.0, fault=rod_cell_stuck)
+    times, _ = let_off_targets(fake)
+    ramp_s = math.pi / 2 * HELD_N / STAND.safety.unload_rate_n_per_s
+    assert times[-1] - times[0] == pytest.approx(ramp_s, abs=2e-3)
+    assert "28.5 kip at most, by the torque" in "".join(e.message for e in outcome.events)
+    assert safe_event(outcome).severity == "info"
+
+
+def test_a_drive_that_quick_stops_again_after_it_resumed_cuts_the_let_off_short() -> None:
+    def stops_again(fake: FakeStand) -> None:
+        resume = fake.drive.resume
+
+        def resume_then_stop(mode: str) -> None:
+            resume(mode)
+            fake.drive.own_stop_at_s = fake.clock[0] + 0.05
+
+        fake.drive.resume = resume_then_stop  # type: ignore[method-assign]
+
+    _, outcome = held_then_estop(holds_quick_stop=True, fault=stops_again)
+    safe = safe_event(outcome)
+    assert safe.severity == "warning"
+    assert "(the drive is QUICK STOP ACTIVE), with" in safe.message
+
+
+def test_a_drive_that_goes_silent_during_the_let_off_is_named_with_what_was_not_let_off() -> None:
+    def silent(fake: FakeStand) -> None:
+        fake.drive.silent_at_s = DURING_LET_OFF_S
+
+    _, outcome = held_then_estop(holds_quick_stop=True, fault=silent, drive_answers=False)
+    safe = safe_event(outcome)
+    assert safe.severity == "warning"
+    assert "the let-off was cut short" in safe.message and "not let off" in safe.message
+    assert "no TPDO within 20 ms" in safe.message, "what stopped it"
 
 
 def test_a_reading_behind_a_backlog_neither_times_the_let_off_nor_warns() -> None:
@@ -1007,7 +1069,8 @@ def test_a_drive_that_faults_during_the_let_off_leaves_it_unconfirmed_and_says_s
     safe = safe_event(outcome)
     assert safe.severity == "warning"
     assert "not confirmed: drive disabled (the let-off was cut short" in safe.message
-    assert "the drive is FAULT with" in safe.message and "disabled with it" in safe.message
+    assert "(the drive is FAULT), with" in safe.message and "not let off" in safe.message
+    assert safe.message.endswith("disabled with it)")
 
 
 def test_a_scan_lost_during_the_let_off_does_not_stop_it() -> None:
