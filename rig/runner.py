@@ -100,10 +100,13 @@ LET_OFF_MIN_S = 0.1
 #: Scan backlog beyond which the newest reading no longer tells the load now.
 STALE_READING_S = 0.02
 #: Load still read after a let-off that counts as locked in: a sound screw is left with
-#: well under 1 kip (0.7 kip at most on the simulated stand), a seized one with most of it.
+#: well under 1 kip once it has settled, a seized one with most of it.
 LOCKED_MIN_N = 2_000 * LBF_N
 #: ... and as a share of the load read as the let-off began.
 LOCKED_SHARE = 0.1
+#: Time at zero torque after the let-off over which the load left is averaged: the nut
+#: rings on the oil for a while (up to 3 kip either way after a 100 ms let-off).
+LOCKED_SETTLE_S = 0.05
 
 
 class Sink(Protocol):
@@ -2169,21 +2172,26 @@ class Runner:
         self._watching_stop = True  # the tick's rows record the drive read here
         read_at_start_n = self._trusted_force_n()
         try:
-            self._ramp_held_torque_down(holding_nm, ramp_s)
+            left_n = self._ramp_held_torque_down(holding_nm, ramp_s)
         finally:
             self._watching_stop = watching
-        self._check_load_left(load_n if read_at_start_n is None else abs(read_at_start_n))
+        held_n = load_n if read_at_start_n is None else abs(read_at_start_n)
+        self._check_load_left(held_n, left_n)
 
-    def _ramp_held_torque_down(self, holding_nm: float, ramp_s: float) -> None:
+    def _ramp_held_torque_down(self, holding_nm: float, ramp_s: float) -> float | None:
         """The let-off's ramp, tick by tick; cut short if the drive leaves torque control.
 
         Until the drive has taken torque mode it may still show its held
         quick stop; after that, anything but OPERATION ENABLED (a fault, a
-        quick stop of its own, silence) cuts the let-off short.
+        quick stop of its own, silence) cuts the let-off short. The ramp is
+        followed by `LOCKED_SETTLE_S` at zero torque; returns the mean force
+        reading over it, or None where a reading in it was not to be trusted.
         """
         start_s = self.stand_time_s
         resumed = False
         elapsed_s = 0.0
+        settling: list[float] = []
+        trusted = True
         try:
             for tick in self._within_safe_state_time():
                 elapsed_s = self.stand_time_s - start_s
@@ -2203,7 +2211,11 @@ class Runner:
                 if state != "OPERATION ENABLED" and (resumed or state != "QUICK STOP ACTIVE"):
                     raise _LetOffError(f"the drive is {state}")
                 if elapsed_s >= ramp_s:
-                    return
+                    reading_n = self._trusted_force_n()
+                    trusted = trusted and reading_n is not None
+                    settling.append(reading_n if reading_n is not None else 0.0)
+                    if elapsed_s >= ramp_s + LOCKED_SETTLE_S - CLOCK_TOLERANCE_S:
+                        return sum(settling) / len(settling) if trusted else None
         except Exception as exc:
             why = exc if isinstance(exc, _LetOffError) else f"{exc}"
             raise _LetOffError(
@@ -2253,20 +2265,22 @@ class Runner:
         if comparison is not None:
             bearing_column = self._column[self.stand.feedback.bearing_load]
             bearing_n = float(self._last_values[bearing_column]) * self._bearing_to_n
-            railed = bearing_column < self._railed_now.size and self._railed_now[bearing_column]
+            railed = bearing_column in self._saturated_reported or (
+                bearing_column < self._railed_now.size and self._railed_now[bearing_column]
+            )
             if railed or abs(reading_n - bearing_n) > comparison.limit:
                 return None
         return reading_n
 
-    def _check_load_left(self, held_n: float) -> None:
-        """Leave the drive stage unconfirmed when a trusted reading shows the load still there.
+    def _check_load_left(self, held_n: float, left_n: float | None) -> None:
+        """Leave the drive stage unconfirmed when trusted readings show the load still there.
 
         A screw seized in its bearings holds the load itself, and the motor's
         torque never carried it: the cylinder keeps it locked, and whoever
         goes near the stand must know. `held_n` is the load read as the
-        let-off began, or the torque's bound where there was no reading.
+        let-off began, or the torque's bound where there was no reading;
+        `left_n` the mean reading over the settle after it (None: not known).
         """
-        left_n = self._trusted_force_n()
         if left_n is not None and abs(left_n) >= max(LOCKED_MIN_N, LOCKED_SHARE * held_n):
             raise _LetOffError(
                 f"{self.stand.feedback.force} still reads {left_n / LBF_N:.0f} lbf after the"

@@ -99,3 +99,26 @@ def test_a_seized_screw_leaves_the_load_locked_and_the_safe_event_says_so(tmp_pa
     assert "the screw holds it, not the motor (seized?), and the cylinder keeps it locked" in (
         safe.message
     )
+
+
+@pytest.mark.parametrize("trip_s", [3.5, 4.0])
+def test_a_sound_screw_ringing_after_its_let_off_is_not_taken_for_a_locked_load(
+    tmp_path: Path, trip_s: float
+) -> None:
+    """friction driving against 12 kip: a 100 ms let-off leaves the nut ringing ±3 kip.
+
+    Read once at the ramp's end that looked like a locked load; averaged over the
+    settle after it, it is none.
+    """
+    request = RunRequest(
+        "friction",
+        overrides=("axial_loads=12 kip, 14 kip", "speeds=2 in/s, 3 in/s, 4 in/s"),
+        out_dir=str(tmp_path),
+        faults=(f"estop@{trip_s}",),
+        yes=True,
+    )
+    result = run(request)
+    assert exit_status(result.status) == 1
+    assert any("letting it off" in event.message for event in result.events)
+    [safe] = [event for event in result.events if event.kind == "safe"]
+    assert safe.severity == "info", safe.message

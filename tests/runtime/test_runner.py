@@ -19,6 +19,7 @@ from rig.record import LogShortOfRoomError
 from rig.runner import (
     CONTROL_COLUMNS,
     HANDOFF_TICKS,
+    LOCKED_SETTLE_S,
     STOPPED_SPEED_REV_S,
     Event,
     Runner,
@@ -911,10 +912,18 @@ def held_then_estop(
     return fake, outcome
 
 
-def let_off_targets(fake: FakeStand) -> tuple[np.ndarray, np.ndarray]:
+def torque_targets(fake: FakeStand) -> tuple[np.ndarray, np.ndarray]:
     """(times, torques) the runner sent the drive in torque mode."""
     times, targets = np.array([(t, x) for t, mode, x in fake.drive.sent if mode == "torque"]).T
     return times, targets
+
+
+def let_off_targets(fake: FakeStand) -> tuple[np.ndarray, np.ndarray]:
+    """The let-off's ramp: the torque targets up to the first zero (the settle follows)."""
+    times, targets = torque_targets(fake)
+    zero = np.flatnonzero(targets == 0.0)
+    end = int(zero[0]) + 1 if zero.size else targets.size
+    return times[:end], targets[:end]
 
 
 def test_a_held_quick_stop_lets_the_load_off_through_the_motor_at_the_unload_rate() -> None:
@@ -930,6 +939,10 @@ def test_a_held_quick_stop_lets_the_load_off_through_the_motor_at_the_unload_rat
     assert tau[-1] == pytest.approx(ramp_s, abs=2e-3)
     steepest_nm_per_s = np.max(-np.diff(targets) / np.diff(times))
     assert steepest_nm_per_s * HELD_N / HELD_NM == pytest.approx(rate_n_per_s, rel=0.01)
+    all_times, all_targets = torque_targets(fake)
+    settle = all_times > times[-1]
+    assert (all_targets[settle] == 0.0).all(), "then at no torque while the load left is read"
+    assert all_times[-1] - times[-1] == pytest.approx(LOCKED_SETTLE_S, abs=2e-3)
     [event] = [e for e in outcome.events if "letting it off" in e.message]
     assert event.message == (
         f"the stopped motor holds {HELD_NM:.0f} N*m against the locked cylinder, 28.5 kip at"
