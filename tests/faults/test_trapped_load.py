@@ -17,7 +17,7 @@ import pytest
 
 from experiments.logdata import LogData
 from rig.planning import RunRequest
-from rig.session import exit_status, run
+from rig.session import RunResult, exit_status, run
 from tests.stand_files import STAND, stand_with_line
 
 #: In transient's second level: its 25 kip static hold, the motor holding the nut.
@@ -28,20 +28,32 @@ HELD_LBF = 25_000.0
 STROKING_LBF = 30_000.0
 
 
-def _load_after(
-    tmp_path: Path, experiment: str, fault_s: float, config: str, overrides: tuple[str, ...] = ()
-) -> tuple[float, float, list[str]]:
-    """(lowest, highest) rod load from the fault to the end, and the safing messages."""
+def _tripped(
+    tmp_path: Path,
+    experiment: str,
+    fault: str,
+    overrides: tuple[str, ...] = (),
+    config: str = str(STAND),
+) -> RunResult:
+    """A run of `experiment` ended by `fault`, exit status 1."""
     request = RunRequest(
         experiment,
         overrides=overrides,
         config_path=config,
         out_dir=str(tmp_path / "runs"),
-        faults=(f"gate-open@{fault_s}",),
+        faults=(fault,),
         yes=True,
     )
     result = run(request)
     assert exit_status(result.status) == 1
+    return result
+
+
+def _load_after(
+    tmp_path: Path, experiment: str, fault_s: float, config: str, overrides: tuple[str, ...] = ()
+) -> tuple[float, float, list[str]]:
+    """(lowest, highest) rod load from a gate opening to the end, and the safing messages."""
+    result = _tripped(tmp_path, experiment, f"gate-open@{fault_s}", overrides, config)
     with LogData(result.log) as log:
         _, rod_lbf = log.series("thrust_rod", fault_s, result.sim_time_s)
     safing = [event.message for event in result.events if event.kind == "safing"]
@@ -85,15 +97,7 @@ def test_a_trip_while_stroking_stops_the_nut_before_the_locked_cylinder_overload
 
 def test_a_seized_screw_leaves_the_load_locked_and_the_safe_event_says_so(tmp_path: Path) -> None:
     """The motor never carried what the seized screw holds: letting off its torque frees none."""
-    request = RunRequest(
-        "transverse",
-        overrides=("cycles=2",),
-        out_dir=str(tmp_path),
-        faults=(f"screw-jam@{STROKE_FAULT_S}",),
-        yes=True,
-    )
-    result = run(request)
-    assert exit_status(result.status) == 1
+    result = _tripped(tmp_path, "transverse", f"screw-jam@{STROKE_FAULT_S}", ("cycles=2",))
     [safe] = [event for event in result.events if event.kind == "safe"]
     assert safe.severity == "warning"
     assert "the screw holds it, not the motor (seized?), and the cylinder keeps it locked" in (
@@ -110,15 +114,8 @@ def test_a_sound_screw_ringing_after_its_let_off_is_not_taken_for_a_locked_load(
     Read once at the ramp's end that looked like a locked load; averaged over the
     settle after it, it is none.
     """
-    request = RunRequest(
-        "friction",
-        overrides=("axial_loads=12 kip, 14 kip", "speeds=2 in/s, 3 in/s, 4 in/s"),
-        out_dir=str(tmp_path),
-        faults=(f"estop@{trip_s}",),
-        yes=True,
-    )
-    result = run(request)
-    assert exit_status(result.status) == 1
+    overrides = ("axial_loads=12 kip, 14 kip", "speeds=2 in/s, 3 in/s, 4 in/s")
+    result = _tripped(tmp_path, "friction", f"estop@{trip_s}", overrides)
     assert any("letting it off" in event.message for event in result.events)
     [safe] = [event for event in result.events if event.kind == "safe"]
     assert safe.severity == "info", safe.message
